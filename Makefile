@@ -1,0 +1,34 @@
+# navstudy: `make test` and `make run` set up whatever is missing, then do their job.
+# Set-up is skipped when .venv is up to date with pyproject.toml (a stamp file), so both are
+# fast the second time.
+
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.navstudy-installed
+# torch first, pinned: a CPU wheel of exactly this version lies on this machine's disk; letting
+# pip resolve torch through the project would fetch a multi-GB CUDA build instead.
+TORCH := torch==2.13.0
+
+.PHONY: test run lint setup clean
+
+setup: $(STAMP)
+
+$(STAMP): pyproject.toml
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -c "import torch, sys; sys.exit(torch.__version__.split('+')[0] != '2.13.0')" 2>/dev/null \
+		|| $(PY) -m pip install -q $(TORCH)
+	$(PY) -m pip install -q -e '.[dev]'
+	touch $(STAMP)
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check .
+
+test: lint
+	$(PY) -m pytest
+
+run: $(STAMP)
+	$(VENV)/bin/navstudy render-layouts --out var/layouts.png
+
+clean:
+	rm -rf $(VENV) var .pytest_cache .ruff_cache

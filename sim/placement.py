@@ -1,0 +1,128 @@
+"""Episode placement: exact scenarios, jitter around a scenario, or random free placement.
+
+Training (seed paper, "Training"): with probability ``p_env`` an episode is placed around one of
+the layout's scenarios (human, robot start and goal jittered), otherwise robot, human and goal are
+placed uniformly at random in the free space. All sampling is vectorised over episodes and draws
+from the ``numpy.random.Generator`` it is given, so a seed fixes every placement.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from sim.config import NavConfig
+from sim.geometry import Boxes, disc_disc_distance
+from sim.layout import Layout
+from sim.robot import ROBOT_RADIUS
+
+_CANDIDATES = 16  # candidates drawn per episode and round of rejection sampling
+_MAX_ROUNDS = 200
+
+
+class Placement(NamedTuple):
+    """Poses of ``n`` episodes: robot ``(n, 3)``, human ``(n, 3)``, goal ``(n, 2)``."""
+
+    robot: np.ndarray
+    human: np.ndarray
+    goal: np.ndarray
+
+
+def scenario_placement(layout: Layout, scenarios: np.ndarray | list[int]) -> Placement:
+    """The exact poses of the given scenario ids (validated)."""
+    chosen = [layout.scenario(int(s)) for s in np.atleast_1d(scenarios)]
+    return Placement(np.array([s.robot_start for s in chosen], dtype=np.float64).reshape(-1, 3),
+                     np.array([s.human for s in chosen], dtype=np.float64).reshape(-1, 3),
+                     np.array([s.goal for s in chosen], dtype=np.float64).reshape(-1, 2))
+
+
+class Placer:
+    """Samples valid episode placements for one layout."""
+
+    def __init__(self, layout: Layout, config: NavConfig) -> None:
+        self.layout = layout
+        self.config = config
+        self.boxes = Boxes.from_layout(layout)
+
+    # -- validity ------------------------------------------------------------------------
+    def free(self, xy: np.ndarray, radius: float) -> np.ndarray:
+        """Whether discs of ``radius`` (+ spawn margin) at ``xy (..., 2)`` are free of boxes."""
+        r = radius + self.config.spawn_margin
+        return self.layout.contains(xy, margin=r) & (self.boxes.clearance(xy) >= r)
+
+    def valid(self, pl: Placement) -> np.ndarray:
+        """Per episode: every disc free, robot clear of the human, goal reachable and apart."""
+        c = self.config
+        gap_rh = disc_disc_distance(pl.robot, pl.human)
+        gap_gh = disc_disc_distance(pl.goal, pl.human)
+        return (self.free(pl.human[:, :2], c.human_radius)
+                & self.free(pl.robot[:, :2], ROBOT_RADIUS)
+                & self.free(pl.goal, ROBOT_RADIUS)
+                & (gap_rh >= ROBOT_RADIUS + c.human_radius + c.min_start_human_gap)
+                & (gap_gh >= ROBOT_RADIUS + c.human_radius + c.spawn_margin))
+
+    # -- sampling ------------------------------------------------------------------------
+    def _uniform(self, rng: np.random.Generator, shape: tuple[int, ...]) -> np.ndarray:
+        x0, y0, x1, y1 = self.layout.bounds
+        return rng.uniform((x0, y0), (x1, y1), size=(*shape, 2))
+
+    def _first_valid(self, rng: np.random.Generator, n: int, ok: callable) -> np.ndarray:
+        """For each of ``n`` rows, the first uniform candidate point satisfying ``ok``."""
+        out = np.empty((n, 2))
+        todo = np.arange(n)
+        if n == 0:
+            return out
+        for _ in range(_MAX_ROUNDS):
+            cand = self._uniform(rng, (len(todo), _CANDIDATES))
+            good = ok(cand, todo)
+            hit = good.any(axis=1)
+            first = good.argmax(axis=1)
+            out[todo[hit]] = cand[hit, first[hit]]
+            todo = todo[~hit]
+            if len(todo) == 0:
+                return out
+        raise RuntimeError(f"layout {self.layout.name!r}: no free placement found; "
+                           "is the free space too small for the spawn constraints?")
+
+    def random(self, rng: np.random.Generator, n: int) -> Placement:
+        """Uniform random placement in the free space (human, then robot, then goal)."""
+        c = self.config
+        human_xy = self._first_valid(rng, n, lambda xy, _: self.free(xy, c.human_radius))
+        human = np.column_stack([human_xy, rng.uniform(-np.pi, np.pi, n)])
+        min_rh = ROBOT_RADIUS + c.human_radius + c.min_start_human_gap
+        robot_xy = self._first_valid(
+            rng, n, lambda xy, rows: self.free(xy, ROBOT_RADIUS)
+            & (disc_disc_distance(xy, human_xy[rows, None]) >= min_rh))
+        robot = np.column_stack([robot_xy, rng.uniform(-np.pi, np.pi, n)])
+        min_gh = ROBOT_RADIUS + c.human_radius + c.spawn_margin
+        goal = self._first_valid(
+            rng, n, lambda xy, rows: self.free(xy, ROBOT_RADIUS)
+            & (disc_disc_distance(xy, human_xy[rows, None]) >= min_gh)
+            & (disc_disc_distance(xy, robot_xy[rows, None]) >= c.min_goal_distance))
+        return Placement(robot, human, goal)
+
+    def around_scenarios(self, rng: np.random.Generator, n: int) -> Placement:
+        """Jitter around randomly chosen scenarios; an invalid jitter keeps the exact scenario."""
+        c = self.config
+        ids = rng.integers(0, len(self.layout.scenarios), n)
+        exact = scenario_placement(self.layout, ids)
+        sp, sy = c.scenario_pos_noise, c.scenario_yaw_noise
+        jitter = Placement(
+            exact.robot + rng.normal(0.0, (sp, sp, sy), (n, 3)),
+            exact.human + rng.normal(0.0, (sp, sp, sy), (n, 3)),
+            exact.goal + rng.normal(0.0, sp, (n, 2)),
+        )
+        ok = self.valid(jitter)[:, None]
+        return Placement(*(np.where(ok, j, e) for j, e in zip(jitter, exact, strict=True)))
+
+    def training(self, rng: np.random.Generator, n: int) -> Placement:
+        """Training placement: around a scenario with probability p_env, random otherwise."""
+        near = rng.random(n) < self.config.p_env
+        k = int(near.sum())
+        parts = [self.around_scenarios(rng, k), self.random(rng, n - k)]
+        order = np.argsort(~near, kind="stable")  # rows of `near` first, in order
+        out = Placement(np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 2)))
+        for dst, a, r in zip(out, *parts, strict=True):
+            dst[order] = np.concatenate([a, r])
+        return out

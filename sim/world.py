@@ -1,0 +1,117 @@
+"""The navigation task for N robots at once: state, step, reward and termination.
+
+Both the Gymnasium env (N = 1) and the batched training env drive this one implementation, with
+either sensing backend. Reward and termination (seed paper, "Reward"): collision -5 and the episode
+ends; reaching the goal ends the episode and pays ``goal_reward`` (+5) only when
+``demo_goal_reward`` is set (demonstration transitions), 0 otherwise; not reaching the goal within
+``max_steps`` (300) pays -2.5 and ends the episode as a time-out. Leaving the layout's bounds counts
+as a collision (decision). A step that both collides and reaches the goal is a collision.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from sim.config import NavConfig
+from sim.geometry import disc_disc_distance, wrap_angle
+from sim.layout import Layout, resolve_layout
+from sim.placement import Placement, Placer, scenario_placement
+from sim.robot import ACTION_HIGH, ACTION_LOW, integrate
+from sim.sensing import Backend, NumpyBackend, obs_dim
+
+RUNNING, SUCCESS, COLLISION, TIMEOUT = 0, 1, 2, 3
+OUTCOME_NAMES = {RUNNING: "running", SUCCESS: "success", COLLISION: "collision",
+                 TIMEOUT: "timeout"}
+
+
+def make_backend(name: str, layout: Layout, config: NavConfig) -> Backend:
+    """Create a sensing backend by name: ``numpy`` or ``bullet``."""
+    if name == "numpy":
+        return NumpyBackend(layout, config)
+    if name in ("bullet", "pybullet"):
+        from sim.bullet import BulletBackend  # pybullet is loaded only when asked for
+
+        return BulletBackend(layout, config)
+    raise ValueError(f"unknown backend {name!r}; use 'numpy' or 'bullet'")
+
+
+class StepResult(NamedTuple):
+    """Result of one step of N envs (before any reset)."""
+
+    obs: np.ndarray  # (N, D) float64 observation after the step
+    reward: np.ndarray  # (N,) float64
+    terminated: np.ndarray  # (N,) bool: collision or goal
+    truncated: np.ndarray  # (N,) bool: time-out
+    outcome: np.ndarray  # (N,) int8: RUNNING, SUCCESS, COLLISION or TIMEOUT
+
+
+class NavWorld:
+    """State of N navigation episodes in one layout.
+
+    Args:
+        layout: layout name or :class:`~sim.layout.Layout`.
+        num_envs: N.
+        config: task numbers; defaults to the paper's.
+        backend: ``numpy`` (vectorised) or ``bullet`` (pybullet DIRECT reference).
+    """
+
+    def __init__(self, layout: str | Layout, num_envs: int = 1, *,
+                 config: NavConfig | None = None, backend: str = "numpy") -> None:
+        if int(num_envs) < 1:
+            raise ValueError(f"num_envs must be >= 1, got {num_envs}")
+        self.layout = resolve_layout(layout)
+        self.config = config or NavConfig()
+        self.n = int(num_envs)
+        self.backend = make_backend(backend, self.layout, self.config)
+        self.placer = Placer(self.layout, self.config)
+        self.obs_dim = obs_dim(self.layout)
+        self.robot = np.zeros((self.n, 3))
+        self.human = np.zeros((self.n, 3))
+        self.goal = np.zeros((self.n, 2))
+        self.steps = np.zeros(self.n, dtype=np.int64)
+        self.obs = np.zeros((self.n, self.obs_dim))
+
+    def place(self, idx: np.ndarray, placement: Placement) -> np.ndarray:
+        """Put episodes ``idx`` at ``placement`` and return their observations."""
+        self.robot[idx] = placement.robot
+        self.robot[idx, 2] = wrap_angle(self.robot[idx, 2])
+        self.human[idx] = placement.human
+        self.human[idx, 2] = wrap_angle(self.human[idx, 2])
+        self.goal[idx] = placement.goal
+        self.steps[idx] = 0
+        sens = self.backend.sense(self.robot[idx], self.human[idx], self.goal[idx])
+        self.obs[idx] = sens.obs
+        return sens.obs
+
+    def reset(self, idx: np.ndarray, rng: np.random.Generator,
+              scenario: int | None = None) -> np.ndarray:
+        """Start new episodes: a training placement, or exactly ``scenario`` when given."""
+        idx = np.asarray(idx, dtype=np.int64)
+        if scenario is None:
+            placement = self.placer.training(rng, len(idx))
+        else:
+            placement = scenario_placement(self.layout, [scenario] * len(idx))
+        return self.place(idx, placement)
+
+    def step(self, action: np.ndarray) -> StepResult:
+        """Apply ``(N, 2)`` actions (v, omega), clipped to the action bounds, for one 1/5 s."""
+        a = np.clip(np.asarray(action, dtype=np.float64).reshape(self.n, 2), ACTION_LOW,
+                    ACTION_HIGH)
+        self.robot = integrate(self.robot, a[:, 0], a[:, 1])
+        self.steps += 1
+        sens = self.backend.sense(self.robot, self.human, self.goal)
+        c = self.config
+        collided = sens.collided | ~self.layout.contains(self.robot[:, :2])
+        reached = ~collided & (disc_disc_distance(self.robot, self.goal) <= c.goal_radius)
+        timeout = ~collided & ~reached & (self.steps >= c.max_steps)
+        outcome = np.where(collided, COLLISION,
+                           np.where(reached, SUCCESS, np.where(timeout, TIMEOUT, RUNNING)))
+        reward = (collided * c.collision_reward + timeout * c.timeout_reward
+                  + reached * (c.goal_reward if c.demo_goal_reward else 0.0))
+        self.obs = sens.obs
+        return StepResult(sens.obs, reward, collided | reached, timeout, outcome.astype(np.int8))
+
+    def close(self) -> None:
+        self.backend.close()
