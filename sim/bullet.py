@@ -22,6 +22,7 @@ from sim.sensing import Sensing, assemble, collided_from
 
 HUMAN_HEIGHT = 1.7  # m, only its overlap with the robot's height matters
 _QUERY_RANGE = 1e3  # m, farther than anything in a layout
+_VERTEX_TOL = 1e-6  # m, a witness point this close to a box corner is that corner
 
 
 def _quat_z(yaw: float) -> tuple[float, float, float, float]:
@@ -36,6 +37,7 @@ class BulletBackend:
         self.config = config
         self.client = p.connect(p.DIRECT)
         cid = self.client
+        self._cos, self._sin = np.cos(layout.box_yaw), np.sin(layout.box_yaw)
         self.obstacle_ids: list[int] = []
         for c, h, yaw, z in zip(layout.box_center, layout.box_half, layout.box_yaw,
                                 layout.box_height, strict=True):
@@ -56,11 +58,28 @@ class BulletBackend:
         for body in [*self.obstacle_ids, self.robot_id, self.human_id]:
             p.changeDynamics(body, -1, collisionMargin=0.0, physicsClientId=cid)
 
-    def _closest(self, other: int) -> tuple[float, np.ndarray]:
-        """Signed surface distance robot -> body and the closest point on the body."""
+    def _closest(self, other: int) -> tuple[float, np.ndarray, np.ndarray]:
+        """Signed surface distance robot -> body, the contact normal (robot -> body, planar)
+        and the witness point on the body."""
         pts = p.getClosestPoints(self.robot_id, other, _QUERY_RANGE, physicsClientId=self.client)
         best = min(pts, key=lambda c: c[8])
-        return best[8], np.asarray(best[6][:2])
+        return best[8], -np.asarray(best[7][:2]), np.asarray(best[6][:2])
+
+    def _box_direction(self, i: int, normal: np.ndarray, witness: np.ndarray,
+                       centre: np.ndarray) -> np.ndarray:
+        """Direction from the robot centre to box ``i``'s closest point.
+
+        Bullet's cylinder-box GJK is exact in distance but not in direction: where the closest
+        feature is a face, the witness point drifts along the face (~1e-5 m) while the normal is
+        exact; where it is a vertex, the witness is the vertex itself while the normal is off by
+        up to ~2e-3 rad. So the vertex case uses the witness, the face case the normal.
+        """
+        c, s = self._cos[i], self._sin[i]
+        rel = witness - self.layout.box_center[i]
+        local = np.array([c * rel[0] + s * rel[1], -s * rel[0] + c * rel[1]])
+        if np.all(np.abs(np.abs(local) - self.layout.box_half[i]) < _VERTEX_TOL):
+            return witness - centre
+        return normal
 
     def sense(self, robot: np.ndarray, human: np.ndarray, goal: np.ndarray) -> Sensing:
         n, m = robot.shape[0], self.layout.n_obstacles
@@ -83,11 +102,10 @@ class BulletBackend:
             hpos, horn = p.getBasePositionAndOrientation(self.human_id, physicsClientId=cid)
             human_pose[k] = (hpos[0], hpos[1], p.getEulerFromQuaternion(horn)[2])
             for i, body in enumerate(self.obstacle_ids):
-                dist, on_body = self._closest(body)
+                dist, normal, witness = self._closest(body)
                 # Bullet reports surface-to-surface distance; ours is robot centre to surface.
                 d[k, i] = max(dist + ROBOT_RADIUS, 0.0)
-                dx[k, i] = on_body[0] - robot_pose[k, 0]
-                dy[k, i] = on_body[1] - robot_pose[k, 1]
+                dx[k, i], dy[k, i] = self._box_direction(i, normal, witness, robot_pose[k, :2])
             # The human distance comes from Bullet too: surface distance plus both radii.
             d_human[k] = self._closest(self.human_id)[0] + ROBOT_RADIUS + self.config.human_radius
         obs = assemble(robot_pose, human_pose, goal, d, dx, dy)
