@@ -18,7 +18,9 @@ def wrap_angle(angle: np.ndarray | float) -> np.ndarray | float:
     """Wrap radians to ``[-pi, pi)``."""
     a = np.asarray(angle, dtype=np.float64)
     # floor is several times cheaper than float modulo on large arrays (hot path of every step)
-    return a - TWO_PI * np.floor((a + np.pi) * (1.0 / TWO_PI))
+    w = a - TWO_PI * np.floor((a + np.pi) * (1.0 / TWO_PI))
+    # rounding can land exactly on +pi (e.g. for a just below -pi): keep the interval half-open
+    return np.where(w >= np.pi, w - TWO_PI, w)
 
 
 @dataclass(frozen=True, eq=False)

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from sim.geometry import wrap_angle
+
 ROBOT_RADIUS = 0.176  # m, Turtlebot 2 collision disc
 ROBOT_HEIGHT = 0.109  # m, height of the collision cylinder (only the pybullet backend uses it)
 WHEEL_RADIUS = 0.035  # m, K
@@ -41,7 +43,7 @@ def integrate(pose: np.ndarray, v: np.ndarray, omega: np.ndarray, dt: float = DT
     Exact for a differential drive: the robot moves on a circular arc of radius v/omega (the
     relation v/omega = Delta d / Delta alpha the demonstration processing relies on). Written
     as the arc's chord, ``v dt sinc(omega dt / 2)`` along the mid heading, so omega -> 0 needs no
-    special case. Yaw is returned unwrapped-free (wrapped to [-pi, pi)).
+    special case. Yaw is returned wrapped to [-pi, pi).
     """
     pose = np.asarray(pose, dtype=np.float64)
     half = 0.5 * np.asarray(omega, dtype=np.float64) * dt
@@ -50,5 +52,5 @@ def integrate(pose: np.ndarray, v: np.ndarray, omega: np.ndarray, dt: float = DT
     out = np.empty(np.broadcast_shapes(pose.shape, np.shape(mid) + (3,)))
     out[..., 0] = pose[..., 0] + chord * np.cos(mid)
     out[..., 1] = pose[..., 1] + chord * np.sin(mid)
-    out[..., 2] = (pose[..., 2] + 2 * half + np.pi) % (2 * np.pi) - np.pi
+    out[..., 2] = wrap_angle(pose[..., 2] + 2 * half)
     return out
