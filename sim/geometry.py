@@ -19,8 +19,9 @@ def wrap_angle(angle: np.ndarray | float) -> np.ndarray | float:
     a = np.asarray(angle, dtype=np.float64)
     # floor is several times cheaper than float modulo on large arrays (hot path of every step)
     w = a - TWO_PI * np.floor((a + np.pi) * (1.0 / TWO_PI))
-    # rounding can land exactly on +pi (e.g. for a just below -pi): keep the interval half-open
-    return np.where(w >= np.pi, w - TWO_PI, w)
+    # rounding can land one ulp outside (on +pi for a just below -pi, below -pi for a just
+    # below +pi): fold those back so the interval stays [-pi, pi)
+    return np.where(w >= np.pi, w - TWO_PI, np.where(w < -np.pi, w + TWO_PI, w))
 
 
 @dataclass(frozen=True, eq=False)

@@ -42,7 +42,6 @@ def test_wrap_angle_array():
     assert np.all((w >= -PI) & (w < PI))
 
 
-@pytest.mark.xfail(strict=True, reason="sim bug: wrap_angle leaves [-pi, pi) by 1 ulp")
 def test_wrap_angle_just_below_pi_stays_in_range():
     a = np.nextafter(PI, 0.0)  # 3.1415926535897927, already in range
     assert -PI <= float(wrap_angle(a)) < PI

@@ -133,10 +133,15 @@ def test_integrate_wraps_yaw():
     assert np.all((out[:, 2] >= -PI) & (out[:, 2] < PI))
 
 
-@pytest.mark.xfail(strict=True, reason="sim bug: integrate returns yaw == pi for yaw just below -pi")
-def test_integrate_yaw_just_below_minus_pi_stays_in_range():
-    yaw = float(integrate(np.array([0.0, 0.0, np.nextafter(-PI, -np.inf)]), 0.0, 0.0)[2])
-    assert -PI <= yaw < PI
+@pytest.mark.parametrize("yaw", [np.nextafter(-PI, -np.inf), -PI, np.nextafter(-PI, 0.0)])
+def test_integrate_yaw_near_minus_pi_stays_in_range(yaw):
+    out = float(integrate(np.array([0.0, 0.0, yaw]), 0.0, 0.0)[2])
+    assert -PI <= out < PI
+
+
+def test_integrate_yaw_just_below_pi_stays_in_range():
+    out = float(integrate(np.array([0.0, 0.0, np.nextafter(PI, 0.0)]), 0.0, 0.0)[2])
+    assert -PI <= out < PI
 
 
 # -- wheel speeds ----------------------------------------------------------------------------
