@@ -217,25 +217,21 @@ def _max_deviation(sp: _Spline, poses: np.ndarray, actions: np.ndarray, s_cmd: n
                    alive: np.ndarray) -> float:
     """Largest distance of the executed path from the spline, over all executions.
 
-    Checks each executed pose and the midpoint of each executed arc (where a heading error
-    would show most) against the spline segments within +-10 cm of where the point should be.
+    Each executed pose, and the midpoint of each executed arc (where a heading error would show
+    most), is compared with the spline point at the same arc length: an upper bound on its
+    distance to the curve, and tight here because the executed arcs follow the spline's length.
     """
     n = alive.shape[0]
+    ok = alive.T  # (E, n)
     start = poses[:n].transpose(1, 0, 2)  # (E, n, 3) pose before each step
-    mid = integrate(start, actions[:, :n, 0], actions[:, :n, 1], DT / 2)[..., :2]
-    end = poses[1:n + 1].transpose(1, 0, 2)[..., :2]
-    s_mid = 0.5 * (s_cmd[:, :n] + s_cmd[:, 1:n + 1])
-    ok = alive.T
-    pts = np.concatenate([mid[ok], end[ok]])
-    s_at = np.concatenate([s_mid[ok], s_cmd[:, 1:n + 1][ok]])
-    w = int(np.ceil(0.03 / DENSE_SPACING))
-    j = np.clip(np.searchsorted(sp.s, s_at)[:, None] + np.arange(-w, w), 0, len(sp.s) - 2)
-    a, b = sp.xy[j], sp.xy[j + 1]
-    ab = b - a
-    t = np.einsum("pwi,pwi->pw", pts[:, None] - a, ab) / np.maximum(
-        np.einsum("pwi,pwi->pw", ab, ab), 1e-18)
-    closest = a + np.clip(t, 0.0, 1.0)[..., None] * ab
-    d = np.hypot(*(closest - pts[:, None]).transpose(2, 0, 1)).min(axis=1)
+    mid = integrate(start, actions[:, :n, 0], actions[:, :n, 1], DT / 2)[..., :2][ok]
+    end = poses[1:n + 1].transpose(1, 0, 2)[..., :2][ok]
+    s_mid = (0.5 * (s_cmd[:, :n] + s_cmd[:, 1:n + 1]))[ok]
+    s_end = s_cmd[:, 1:n + 1][ok]
+    pts = np.concatenate([mid, end])
+    s_at = np.concatenate([s_mid, s_end])
+    ref = np.column_stack([np.interp(s_at, sp.s, sp.xy[:, 0]), np.interp(s_at, sp.s, sp.xy[:, 1])])
+    d = np.hypot(*(pts - ref).T)
     return float(d.max()) if len(d) else 0.0
 
 
