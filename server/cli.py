@@ -149,6 +149,120 @@ def _demoset(args: argparse.Namespace) -> int:
     return 0
 
 
+def _collect_demos(path: str, layout: str, participant: str = "") -> object:
+    """A demo set from a .npz file, or from a directory of stroke files processed now."""
+    from pathlib import Path
+
+    from trainer.demos import DemoRejected, process_stroke
+    from trainer.demoset import DemoSet, DemoSetError, load_demoset
+    from trainer.stroke import load_stroke
+
+    p = Path(path)
+    if p.is_file():
+        try:
+            ds = load_demoset(p)
+        except DemoSetError as err:
+            raise CLIError(str(err)) from None
+        if ds.layout != layout:
+            raise CLIError(f"{p} holds {ds.layout!r} demonstrations, not {layout!r}")
+        return ds
+    if not p.is_dir():
+        raise CLIError(f"--demos {path}: no such file or directory")
+    demos = []
+    for f in sorted(p.glob("*.json")):
+        stroke = _load_stroke(str(f), load_stroke)
+        if stroke.layout != layout:
+            continue
+        try:
+            demos.append(process_stroke(stroke))
+        except DemoRejected as rej:
+            print(f"skipped {f.name}: {rej.reason}", file=sys.stderr)
+    if not demos:
+        raise CLIError(f"no accepted {layout} strokes in {path}")
+    return DemoSet.from_demos(demos, participant=participant)
+
+
+def _overrides(pairs: list[str]) -> dict:
+    out = {}
+    for pair in pairs:
+        key, sep, value = pair.partition("=")
+        if not sep:
+            raise CLIError(f"--set expects FIELD=VALUE, got {pair!r}")
+        out[key.strip()] = json.loads(value) if value[:1] in "[{" else value
+    return out
+
+
+def _train(args: argparse.Namespace) -> int:
+    import time
+
+    from trainer.artifacts import finalize
+    from trainer.config import preset
+    from trainer.loop import Trainer
+
+    overrides = _overrides(args.set)
+    if args.epochs is not None:
+        overrides["epochs"] = args.epochs
+    if args.seed is not None:
+        overrides["seed"] = args.seed
+    try:
+        config = preset(args.preset, overrides)
+    except ValueError as err:
+        raise CLIError(str(err)) from None
+    demos = _collect_demos(args.demos, args.layout)
+    print(f"training {args.layout} on {demos.n_demos} demonstrations "
+          f"({demos.transitions.size} transitions), preset {args.preset}: {config.epochs} epochs"
+          f" x {config.steps_per_epoch} steps, seed {config.seed}", file=sys.stderr)
+    t0 = time.perf_counter()
+    start_epoch: list[int] = []
+
+    def progress(m) -> bool:
+        start_epoch.append(m.epoch) if not start_epoch else None
+        done = m.epoch - start_epoch[0] + 1
+        eta = (time.perf_counter() - t0) / done * (m.epochs - m.epoch)
+        print(f"\repoch {m.epoch:>4}/{m.epochs} | return {m.eval_return:+6.2f} | success "
+              f"{m.success_rate:4.0%} | collision {m.collision_rate:4.0%} | BC {m.bc_loss:.4f} "
+              f"| ETA {int(eta // 60)}m{int(eta % 60):02d}s", end="", file=sys.stderr,
+              flush=True)
+        return True
+
+    trainer = Trainer(config, demos, out_dir=args.out, callback=progress)
+    result = trainer.train(resume=not args.no_resume)
+    print(file=sys.stderr)
+    paths = finalize(trainer, args.out)
+    wall = time.perf_counter() - t0
+    last = result.metrics[-1]
+    print(f"{result.status} in {wall:.0f} s: {last.updates} updates, last eval success "
+          f"{last.success_rate:.0%}; policy: {paths['torchscript']}, {paths['onnx']}")
+    return 0
+
+
+def _evaluate(args: argparse.Namespace) -> int:
+    from trainer.artifacts import load_run
+    from trainer.evaluate import evaluate_policy
+
+    try:
+        policy, demos = load_run(args.dir)
+    except FileNotFoundError as err:
+        raise CLIError(str(err)) from None
+    other = _collect_demos(args.other_demos, demos.layout) if args.other_demos else None
+    ev = evaluate_policy(policy, demos, seed=args.seed, other_demos=other)
+    if args.plot:
+        from trainer.plots import plot_evaluation
+
+        plot_evaluation(ev, args.plot)
+    s = ev.summary
+    if args.json:
+        print(json.dumps(s, indent=2))
+        return 0
+    print(f"{s['layout']}: success demo starts {s['success_demo_starts']:.0%}, random starts "
+          f"{s['success_random_starts']:.0%}, random goals {s['success_random_goals']:.0%}, "
+          f"moved human {s['success_moved_human']:.0%}")
+    print(f"Frechet to demos {s['frechet_to_demos_m']:.3f} m; min human distance "
+          f"{s['min_human_distance_m']:.2f} m (demos {s['demo_min_human_distance_m']:.2f} m); "
+          f"speed-profile error {s['speed_profile_error_mps']:.3f} m/s")
+    return 0
+
+
 def _bench_demos(args: argparse.Namespace) -> int:
     from trainer.bench import bench_demos
 
@@ -200,6 +314,26 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="output .npz file")
     p.add_argument("--participant", default="", help="pseudonymous code stored in the file")
     p.set_defaults(func=_demoset)
+
+    p = sub.add_parser("train", help="train a TD3+BC policy from demonstrations")
+    p.add_argument("--demos", required=True, help="directory of stroke JSON files or a demo set")
+    p.add_argument("--layout", required=True)
+    p.add_argument("--out", required=True, help="run directory (resumed if it has a checkpoint)")
+    p.add_argument("--preset", default="fast", help="fast or paper (default: %(default)s)")
+    p.add_argument("--epochs", type=_positive_int)
+    p.add_argument("--seed", type=int)
+    p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                   help="override any training config field (repeatable)")
+    p.add_argument("--no-resume", action="store_true", help="ignore an existing checkpoint")
+    p.set_defaults(func=_train)
+
+    p = sub.add_parser("evaluate", help="generalisation tests and fidelity of a trained policy")
+    p.add_argument("dir", help="training directory")
+    p.add_argument("--json", action="store_true")
+    p.add_argument("--plot", metavar="OUT.png", help="draw policy paths over the demos")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--other-demos", help="another participant's demos to compare Frechet with")
+    p.set_defaults(func=_evaluate)
 
     bench = sub.add_parser("bench", help="benchmarks that print figures")
     bsub = bench.add_subparsers(dest="bench", required=True, metavar="WHAT")

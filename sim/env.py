@@ -167,5 +167,21 @@ class BatchNavEnv:
         return (obs, res.reward.astype(np.float32), res.terminated, res.truncated,
                 {"final_obs": final_obs, "outcome": res.outcome})
 
+    def state_dict(self) -> dict:
+        """Everything needed to continue exactly where this env is (for checkpoints)."""
+        w = self.world
+        pool = None if self._pool is None else [a.copy() for a in self._pool]
+        return {"robot": w.robot.copy(), "human": w.human.copy(), "goal": w.goal.copy(),
+                "steps": w.steps.copy(), "obs": w.obs.copy(),
+                "rng": self.rng.bit_generator.state, "pool": pool, "pool_next": self._pool_next}
+
+    def load_state_dict(self, state: dict) -> None:
+        w = self.world
+        w.robot, w.human, w.goal = (np.array(state[k]) for k in ("robot", "human", "goal"))
+        w.steps, w.obs = np.array(state["steps"]), np.array(state["obs"])
+        self.rng.bit_generator.state = state["rng"]
+        self._pool = None if state["pool"] is None else Placement(*state["pool"])
+        self._pool_next = int(state["pool_next"])
+
     def close(self) -> None:
         self.world.close()

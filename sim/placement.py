@@ -85,22 +85,59 @@ class Placer:
         raise RuntimeError(f"layout {self.layout.name!r}: no free placement found; "
                            "is the free space too small for the spawn constraints?")
 
+    def robots_for(self, rng: np.random.Generator, human: np.ndarray,
+                   goal: np.ndarray | None = None) -> np.ndarray:
+        """Random free robot poses ``(n, 3)`` clear of each human (and away from each goal)."""
+        c = self.config
+        min_rh = ROBOT_RADIUS + c.human_radius + c.min_start_human_gap
+
+        def ok(xy: np.ndarray, rows: np.ndarray) -> np.ndarray:
+            good = self.free(xy, ROBOT_RADIUS) & (
+                disc_disc_distance(xy, human[rows, None, :2]) >= min_rh)
+            if goal is not None:
+                good &= disc_disc_distance(xy, goal[rows, None]) >= c.min_goal_distance
+            return good
+
+        n = len(human)
+        return np.column_stack([self._first_valid(rng, n, ok), rng.uniform(-np.pi, np.pi, n)])
+
+    def goals_for(self, rng: np.random.Generator, human: np.ndarray,
+                  robot: np.ndarray) -> np.ndarray:
+        """Random reachable goals ``(n, 2)`` clear of each human, far enough from each robot."""
+        c = self.config
+        min_gh = ROBOT_RADIUS + c.human_radius + c.spawn_margin
+        return self._first_valid(
+            rng, len(human), lambda xy, rows: self.free(xy, ROBOT_RADIUS)
+            & (disc_disc_distance(xy, human[rows, None, :2]) >= min_gh)
+            & (disc_disc_distance(xy, robot[rows, None, :2]) >= c.min_goal_distance))
+
     def random(self, rng: np.random.Generator, n: int) -> Placement:
         """Uniform random placement in the free space (human, then robot, then goal)."""
-        c = self.config
-        human_xy = self._first_valid(rng, n, lambda xy, _: self.free(xy, c.human_radius))
+        human_xy = self._first_valid(rng, n, lambda xy, _: self.free(xy, self.config.human_radius))
         human = np.column_stack([human_xy, rng.uniform(-np.pi, np.pi, n)])
-        min_rh = ROBOT_RADIUS + c.human_radius + c.min_start_human_gap
-        robot_xy = self._first_valid(
-            rng, n, lambda xy, rows: self.free(xy, ROBOT_RADIUS)
-            & (disc_disc_distance(xy, human_xy[rows, None]) >= min_rh))
-        robot = np.column_stack([robot_xy, rng.uniform(-np.pi, np.pi, n)])
-        min_gh = ROBOT_RADIUS + c.human_radius + c.spawn_margin
-        goal = self._first_valid(
-            rng, n, lambda xy, rows: self.free(xy, ROBOT_RADIUS)
-            & (disc_disc_distance(xy, human_xy[rows, None]) >= min_gh)
-            & (disc_disc_distance(xy, robot_xy[rows, None]) >= c.min_goal_distance))
-        return Placement(robot, human, goal)
+        robot = self.robots_for(rng, human)
+        return Placement(robot, human, self.goals_for(rng, human, robot))
+
+    def moved_humans(self, rng: np.random.Generator, base: Placement, radius: float,
+                     yaw_range: float) -> Placement:
+        """``base`` with each human moved up to ``radius`` m and turned up to ``yaw_range``.
+
+        Rejection-sampled until the whole placement is valid (robot, goal unchanged).
+        """
+        n = len(base.robot)
+        human = base.human.copy()
+        todo = np.arange(n)
+        for _ in range(_MAX_ROUNDS):
+            r = radius * np.sqrt(rng.uniform(0, 1, len(todo)))
+            a = rng.uniform(-np.pi, np.pi, len(todo))
+            cand = base.human[todo] + np.column_stack(
+                [r * np.cos(a), r * np.sin(a), rng.uniform(-yaw_range, yaw_range, len(todo))])
+            ok = self.valid(Placement(base.robot[todo], cand, base.goal[todo]))
+            human[todo[ok]] = cand[ok]
+            todo = todo[~ok]
+            if len(todo) == 0:
+                return Placement(base.robot.copy(), human, base.goal.copy())
+        raise RuntimeError(f"layout {self.layout.name!r}: could not move the human validly")
 
     def around_scenarios(self, rng: np.random.Generator, n: int) -> Placement:
         """Jitter around randomly chosen scenarios; an invalid jitter keeps the exact scenario."""

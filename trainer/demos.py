@@ -87,6 +87,7 @@ class ProcessedDemo:
     spline: np.ndarray  # (K, 2) the smoothed path, densely sampled
     spline_speed: np.ndarray  # (K,) the speed profile on it
     summary: DemoSummary
+    goal: np.ndarray | None = None  # (2,) the goal of execution 0: the end of its commands
     processing_version: int = PROCESSING_VERSION
 
 
@@ -334,4 +335,4 @@ def _execute(stroke: Stroke, layout: Layout, human: tuple[float, float, float],
         min_human_distance_m=min_human_distance(path[:, :2], np.asarray(human[:2])),
         max_deviation_m=dev, n_executions=e, n_transitions=transitions.size)
     return ProcessedDemo(stroke, transitions, execution, path, speeds, DT * np.arange(m0 + 1),
-                         sp.xy, sp.v, summary)
+                         sp.xy, sp.v, summary, goal=ends[0].copy())

@@ -49,3 +49,35 @@ def plot_demo(stroke: Stroke, demo: ProcessedDemo | None, out: str | Path,
     fig.savefig(out, dpi=110)
     plt.close(fig)
     return out
+
+
+def plot_evaluation(ev, out: str | Path) -> Path:
+    """Policy paths from every demo start (solid) over the demonstrations (dashed), per scenario."""
+    demos = ev.demos
+    layout = get_layout(demos[0].stroke.layout)
+    scen = sorted({d.stroke.scenario for d in demos})
+    x0, y0, x1, y1 = layout.bounds
+    w = 2 + 0.9 * (x1 - x0)
+    h = 1.2 + 0.9 * (y1 - y0) * len(scen)
+    fig, axes = plt.subplots(len(scen), 1, figsize=(min(12.0, w), h), squeeze=False)
+    for ax, s in zip(axes[:, 0], scen, strict=True):
+        sc = layout.scenario(s)
+        draw_layout(ax, layout)
+        draw_human(ax, sc.human, sc.color)
+        for i, d in enumerate(demos):
+            if d.stroke.scenario != s:
+                continue
+            ax.plot(d.path[:, 0], d.path[:, 1], "--", color="#888888", lw=1)
+            p = ev.demo_rollouts.paths[i]
+            ok = ev.demo_rollouts.outcomes[i] == "success"
+            ax.plot(p[:, 0], p[:, 1], "-", color="#2ca02c" if ok else "#d62728", lw=1.5)
+        stats = ev.summary["per_scenario"][str(s)]
+        ax.set_title(f"scenario {s}: Frechet {stats['frechet_to_demos_m']:.2f} m, min human "
+                     f"distance {stats['min_human_distance_m']:.2f} m (demos "
+                     f"{stats['demo_min_human_distance_m']:.2f} m)", fontsize=9)
+    fig.tight_layout()
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=100)
+    plt.close(fig)
+    return out

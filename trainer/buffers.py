@@ -1,0 +1,93 @@
+"""Replay buffers: the agent's experience (ring buffer) and the fixed demonstration buffer.
+
+Both hold tensors on the training device, preallocated; actions are stored in actor space
+[-1, 1]. Sampling draws indices from a seeded ``torch.Generator``, so a run is reproducible and
+resumable (the generator state is checkpointed).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from trainer.td3bc import TD3BC, Batch
+from trainer.transitions import Transitions
+
+
+class _Store:
+    def __init__(self, capacity: int, obs_dim: int, device: torch.device) -> None:
+        self.capacity = int(capacity)
+        self.device = device
+        z = lambda *shape: torch.zeros(shape, dtype=torch.float32, device=device)  # noqa: E731
+        self.obs, self.next_obs = z(capacity, obs_dim), z(capacity, obs_dim)
+        self.action, self.reward, self.not_done = z(capacity, 2), z(capacity), z(capacity)
+        self.size = 0
+
+    def take(self, idx: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        return (self.obs[idx], self.action[idx], self.reward[idx], self.next_obs[idx],
+                self.not_done[idx])
+
+    def state_dict(self) -> dict:
+        n = self.size
+        return {"obs": self.obs[:n].cpu(), "next_obs": self.next_obs[:n].cpu(),
+                "action": self.action[:n].cpu(), "reward": self.reward[:n].cpu(),
+                "not_done": self.not_done[:n].cpu(), "size": n}
+
+    def load_state_dict(self, state: dict) -> None:
+        n = self.size = int(state["size"])
+        for key in ("obs", "next_obs", "action", "reward", "not_done"):
+            getattr(self, key)[:n] = state[key].to(self.device)
+
+
+class ReplayBuffer(_Store):
+    """Ring buffer of the agent's own transitions (B_E)."""
+
+    def __init__(self, capacity: int, obs_dim: int, device: torch.device) -> None:
+        super().__init__(capacity, obs_dim, device)
+        self.ptr = 0
+
+    def add(self, obs: np.ndarray, action_u: np.ndarray, reward: np.ndarray,
+            next_obs: np.ndarray, terminated: np.ndarray) -> None:
+        """Append ``n`` transitions (actions already in actor space)."""
+        n = len(obs)
+        idx = (self.ptr + np.arange(n)) % self.capacity
+        t = lambda a: torch.as_tensor(np.asarray(a), dtype=torch.float32)  # noqa: E731
+        i = torch.as_tensor(idx, device=self.device)
+        self.obs[i] = t(obs).to(self.device)
+        self.action[i] = t(action_u).to(self.device)
+        self.reward[i] = t(reward).to(self.device)
+        self.next_obs[i] = t(next_obs).to(self.device)
+        self.not_done[i] = 1.0 - t(terminated).to(self.device)
+        self.ptr = int((self.ptr + n) % self.capacity)
+        self.size = min(self.size + n, self.capacity)
+
+    def state_dict(self) -> dict:
+        # keep the ring order so the resumed buffer overwrites the same rows
+        return {**super().state_dict(), "ptr": self.ptr}
+
+    def load_state_dict(self, state: dict) -> None:
+        super().load_state_dict(state)
+        self.ptr = int(state["ptr"])
+
+
+class DemoBuffer(_Store):
+    """All demonstration transitions, loaded once and never changed."""
+
+    def __init__(self, demos: Transitions, device: torch.device) -> None:
+        super().__init__(demos.size, demos.obs.shape[1], device)
+        t = lambda a: torch.as_tensor(np.asarray(a), dtype=torch.float32)  # noqa: E731
+        self.obs[:] = t(demos.obs).to(device)
+        self.next_obs[:] = t(demos.next_obs).to(device)
+        self.action[:] = t(TD3BC.unscale(demos.action)).to(device)
+        self.reward[:] = t(demos.reward).to(device)
+        self.not_done[:] = 1.0 - t(demos.terminated).to(device)
+        self.size = demos.size
+
+
+def merged_batch(demo: DemoBuffer, exp: ReplayBuffer, n_demo: int, n_exp: int,
+                 gen: torch.Generator) -> Batch:
+    """64 demo + 64 experience transitions (by default), demo rows first."""
+    d = torch.randint(0, demo.size, (n_demo,), generator=gen, device=gen.device)
+    e = torch.randint(0, exp.size, (n_exp,), generator=gen, device=gen.device)
+    parts = [torch.cat(pair) for pair in zip(demo.take(d), exp.take(e), strict=True)]
+    return Batch(*parts, n_demo=n_demo)

@@ -1,0 +1,74 @@
+"""Policy export: TorchScript and ONNX actors with normalisation and scaling baked in.
+
+Both files map raw observations ``(B, D)`` float32 (the env's order, see :mod:`sim.sensing`) to
+physical actions ``(B, 2)`` = (v m/s, omega rad/s): a deployed robot or the scene needs nothing
+else of navstudy to run a policy.
+"""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from sim.robot import ACTION_HIGH, ACTION_LOW
+from trainer.td3bc import TD3BC, Actor, Normalizer
+
+TORCHSCRIPT = "policy.ts"
+ONNX = "policy.onnx"
+
+
+class ExportedPolicy(nn.Module):
+    """normalise -> actor -> scale to the action bounds."""
+
+    def __init__(self, normalizer: Normalizer, actor: Actor) -> None:
+        super().__init__()
+        self.normalizer = normalizer
+        self.actor = actor
+        self.register_buffer("low", torch.as_tensor(ACTION_LOW, dtype=torch.float32))
+        self.register_buffer("high", torch.as_tensor(ACTION_HIGH, dtype=torch.float32))
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        u = self.actor(self.normalizer(obs))
+        return self.low + (u + 1.0) * 0.5 * (self.high - self.low)
+
+
+def exported_module(agent: TD3BC) -> ExportedPolicy:
+    """A CPU copy of the agent's deterministic policy, in eval mode."""
+    norm = Normalizer(agent.obs_dim)
+    norm.load_state_dict(agent.normalizer.state_dict())
+    actor = Actor(agent.obs_dim, agent.config.hidden)
+    actor.load_state_dict(agent.actor.state_dict())
+    return ExportedPolicy(norm.cpu(), actor.cpu()).eval()
+
+
+def export_policy(agent: TD3BC, out_dir: str | Path) -> dict[str, Path]:
+    """Write ``policy.ts`` (TorchScript) and ``policy.onnx``; returns their paths."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    module = exported_module(agent)
+    example = torch.zeros(1, agent.obs_dim)
+    ts_path = out_dir / TORCHSCRIPT
+    torch.jit.save(torch.jit.script(module), ts_path)
+    onnx_path = out_dir / ONNX
+    batch = torch.export.Dim("batch", min=1)
+    with warnings.catch_warnings():  # the exporter is chatty about its own internals
+        warnings.simplefilter("ignore")
+        torch.onnx.export(module, (example,), onnx_path, input_names=["obs"],
+                          output_names=["action"], dynamic_shapes=({0: batch},), dynamo=True,
+                          external_data=False, verbose=False)
+    return {"torchscript": ts_path, "onnx": onnx_path}
+
+
+def load_torchscript_policy(path: str | Path):
+    """A ``(N, D) -> (N, 2)`` numpy policy from an exported TorchScript file."""
+    module = torch.jit.load(str(path), map_location="cpu").eval()
+
+    @torch.no_grad()
+    def policy(obs: np.ndarray) -> np.ndarray:
+        return module(torch.as_tensor(obs, dtype=torch.float32)).numpy()
+
+    return policy

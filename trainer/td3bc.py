@@ -1,0 +1,209 @@
+"""TD3 with a demonstration buffer and a behavioural-cloning loss, in one file.
+
+Seed paper, "Reinforcement Learning from Demonstrations" (after Nair et al.): online TD3 whose
+every update draws 64 transitions from the agent's experience buffer and 64 from a separate,
+fixed demonstration buffer, merges them, and
+
+- trains both critics on the merged batch with clipped double-Q targets and target policy
+  smoothing (the goal reward +5 exists only in demonstration transitions);
+- every ``policy_delay`` updates, trains the actor with
+  ``loss = -lambda_RL * mean Q1(s, pi(s)) + lambda_BC * mean_demo ||pi(s_d) - a_d||^2``
+  i.e. the gradient lambda_RL grad J - lambda_BC grad L_BC, the BC term on the demo half only;
+- and moves the target networks by Polyak averaging (tau).
+
+Observations are normalised with fixed statistics (see :class:`Normalizer`); the actor works in
+[-1, 1]^2 and :meth:`TD3BC.scale` maps that to (v, omega) bounds.
+"""
+
+from __future__ import annotations
+
+import copy
+from typing import NamedTuple
+
+import numpy as np
+import torch
+from torch import nn
+
+from sim.robot import ACTION_HIGH, ACTION_LOW
+from trainer.config import TrainConfig
+
+
+class Batch(NamedTuple):
+    """A merged batch: the first ``n_demo`` rows are demonstrations. Actions in [-1, 1]."""
+
+    obs: torch.Tensor
+    action: torch.Tensor
+    reward: torch.Tensor
+    next_obs: torch.Tensor
+    not_done: torch.Tensor  # 1 - terminated
+    n_demo: int
+
+
+def mlp(n_in: int, n_out: int, hidden: tuple[int, ...]) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    for h in hidden:
+        layers += [nn.Linear(n_in, h), nn.ReLU()]
+        n_in = h
+    layers.append(nn.Linear(n_in, n_out))
+    return nn.Sequential(*layers)
+
+
+class Normalizer(nn.Module):
+    """Fixed affine observation normalisation ``(obs - mean) / std``, saved with the policy.
+
+    (decision) The statistics are computed once, from the demonstrations together with the
+    pre-fill experience, and then frozen: a moving normaliser would shift the critic's inputs
+    under it, and a frozen one makes the exported policy exactly the trained one.
+    """
+
+    def __init__(self, dim: int) -> None:
+        super().__init__()
+        self.register_buffer("mean", torch.zeros(dim))
+        self.register_buffer("std", torch.ones(dim))
+
+    def fit(self, obs: np.ndarray) -> None:
+        self.mean.copy_(torch.as_tensor(obs.mean(axis=0), dtype=torch.float32))
+        self.std.copy_(torch.as_tensor(np.maximum(obs.std(axis=0), 1e-3), dtype=torch.float32))
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return (obs - self.mean) / self.std
+
+
+class Actor(nn.Module):
+    """Normalised observation -> action in [-1, 1]^2 (tanh)."""
+
+    def __init__(self, obs_dim: int, hidden: tuple[int, ...]) -> None:
+        super().__init__()
+        self.net = mlp(obs_dim, 2, hidden)
+
+    def forward(self, obs_n: torch.Tensor) -> torch.Tensor:
+        return torch.tanh(self.net(obs_n))
+
+
+class Critic(nn.Module):
+    """Twin Q networks Q1, Q2 over (normalised observation, action in [-1, 1])."""
+
+    def __init__(self, obs_dim: int, hidden: tuple[int, ...]) -> None:
+        super().__init__()
+        self.q1 = mlp(obs_dim + 2, 1, hidden)
+        self.q2 = mlp(obs_dim + 2, 1, hidden)
+
+    def forward(self, obs_n: torch.Tensor, action: torch.Tensor) -> tuple[torch.Tensor,
+                                                                          torch.Tensor]:
+        x = torch.cat([obs_n, action], dim=-1)
+        return self.q1(x).squeeze(-1), self.q2(x).squeeze(-1)
+
+
+def soft_update(target: nn.Module, source: nn.Module, tau: float) -> None:
+    """target <- (1 - tau) target + tau source, in place."""
+    with torch.no_grad():
+        torch._foreach_lerp_(list(target.parameters()), list(source.parameters()), tau)
+
+
+class TD3BC:
+    """The learner: networks, optimisers and one gradient step (:meth:`update`)."""
+
+    def __init__(self, obs_dim: int, config: TrainConfig) -> None:
+        self.config = config
+        self.device = torch.device(config.device)
+        self.obs_dim = obs_dim
+        self.normalizer = Normalizer(obs_dim).to(self.device)
+        self.actor = Actor(obs_dim, config.hidden).to(self.device)
+        self.critic = Critic(obs_dim, config.hidden).to(self.device)
+        self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
+        self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
+        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=config.actor_lr)
+        self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=config.critic_lr)
+        self.updates = 0
+        self.lambda_rl, self.lambda_bc = config.lambda_rl, config.lambda_bc
+
+    # -- actions -------------------------------------------------------------------------
+    @staticmethod
+    def scale(u: torch.Tensor | np.ndarray) -> np.ndarray:
+        """Actor space [-1, 1]^2 -> physical (v m/s, omega rad/s)."""
+        u = np.asarray(u, dtype=np.float64)
+        return ACTION_LOW + (u + 1.0) * 0.5 * (ACTION_HIGH - ACTION_LOW)
+
+    @staticmethod
+    def unscale(a: np.ndarray) -> np.ndarray:
+        """Physical (v, omega) -> actor space [-1, 1]^2."""
+        a = np.asarray(a, dtype=np.float64)
+        return np.clip(2.0 * (a - ACTION_LOW) / (ACTION_HIGH - ACTION_LOW) - 1.0, -1.0, 1.0)
+
+    @torch.no_grad()
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """Deterministic actions in actor space for ``(N, D)`` raw observations."""
+        x = torch.as_tensor(obs, dtype=torch.float32, device=self.device)
+        return self.actor(self.normalizer(x)).cpu().numpy()
+
+    def set_schedule(self, epoch: int) -> None:
+        """Apply the lambda switch and the actor learning-rate drop for ``epoch``."""
+        self.lambda_rl, self.lambda_bc = self.config.lambdas(epoch)
+        for group in self.actor_opt.param_groups:
+            group["lr"] = self.config.actor_lr_at(epoch)
+
+    # -- learning ------------------------------------------------------------------------
+    def update(self, batch: Batch, noise: torch.Tensor) -> dict[str, float]:
+        """One TD3+BC gradient step on a merged batch.
+
+        Args:
+            batch: demo rows first (``batch.n_demo`` of them), then experience rows.
+            noise: standard-normal ``(B, 2)`` for target policy smoothing (drawn by the caller
+                from its seeded generator, so runs are reproducible).
+
+        Returns:
+            ``critic_loss``, ``q_mean`` and, on actor steps, ``actor_loss``, ``bc_loss``, as 0-d
+            tensors: the loop turns them into floats once per epoch, so an update never waits
+            for a device-to-host copy.
+        """
+        c = self.config
+        obs_n = self.normalizer(batch.obs)
+        next_n = self.normalizer(batch.next_obs)
+        with torch.no_grad():
+            smooth = (noise * c.policy_noise).clamp(-c.noise_clip, c.noise_clip)
+            next_a = (self.actor_target(next_n) + smooth).clamp(-1.0, 1.0)
+            tq1, tq2 = self.critic_target(next_n, next_a)
+            target = batch.reward + c.gamma * batch.not_done * torch.minimum(tq1, tq2)
+        q1, q2 = self.critic(obs_n, batch.action)
+        critic_loss = ((q1 - target) ** 2).mean() + ((q2 - target) ** 2).mean()
+        self.critic_opt.zero_grad(set_to_none=True)
+        critic_loss.backward()
+        self.critic_opt.step()
+        self.updates += 1
+        out = {"critic_loss": critic_loss.detach(), "q_mean": q1.detach().mean()}
+
+        if self.updates % c.policy_delay == 0:
+            pi = self.actor(obs_n)
+            j = self.critic.q1(torch.cat([obs_n, pi], dim=-1)).mean()
+            d = batch.n_demo
+            bc = ((pi[:d] - batch.action[:d]) ** 2).sum(dim=-1).mean()
+            actor_loss = -self.lambda_rl * j + self.lambda_bc * bc
+            self.actor_opt.zero_grad(set_to_none=True)
+            actor_loss.backward()
+            self.actor_opt.step()
+            soft_update(self.actor_target, self.actor, c.tau)
+            soft_update(self.critic_target, self.critic, c.tau)
+            out["actor_loss"] = actor_loss.detach()
+            out["bc_loss"] = bc.detach()
+        return out
+
+    # -- state ---------------------------------------------------------------------------
+    def state_dict(self) -> dict:
+        return {"normalizer": self.normalizer.state_dict(), "actor": self.actor.state_dict(),
+                "critic": self.critic.state_dict(),
+                "actor_target": self.actor_target.state_dict(),
+                "critic_target": self.critic_target.state_dict(),
+                "actor_opt": self.actor_opt.state_dict(),
+                "critic_opt": self.critic_opt.state_dict(), "updates": self.updates,
+                "lambdas": (self.lambda_rl, self.lambda_bc)}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.normalizer.load_state_dict(state["normalizer"])
+        self.actor.load_state_dict(state["actor"])
+        self.critic.load_state_dict(state["critic"])
+        self.actor_target.load_state_dict(state["actor_target"])
+        self.critic_target.load_state_dict(state["critic_target"])
+        self.actor_opt.load_state_dict(state["actor_opt"])
+        self.critic_opt.load_state_dict(state["critic_opt"])
+        self.updates = int(state["updates"])
+        self.lambda_rl, self.lambda_bc = state["lambdas"]
