@@ -25,6 +25,7 @@ import numpy as np
 from scipy.interpolate import PchipInterpolator, splev, splprep
 
 from sim.config import NavConfig
+from sim.geometry import Boxes
 from sim.layout import Layout, LayoutError, get_layout
 from sim.metrics import min_human_distance, path_length
 from sim.placement import Placement
@@ -39,7 +40,8 @@ SPEED_MIN, SPEED_MAX = 0.10, 0.25  # m/s, the speeds a participant may choose
 MIN_LENGTH = 0.5  # m, shortest accepted stroke
 MAX_POINTS = 20_000  # drawn points accepted in one stroke
 MAX_START_OFFSET = 0.3  # m, first point to the scenario's robot start
-SMOOTHING = 0.02  # (decision) m, rms jitter the 2-D smoothing spline may remove per point
+SMOOTHING = 0.01  # (decision) m, rms jitter the 2-D smoothing spline may remove per point
+END_WEIGHT = 50.0  # (decision) spline weight of the first/last drawn point: the ends stay put
 DENSE_SPACING = 0.005  # (decision) m, spacing of the densely evaluated spline
 _OMEGA_TOL = 1e-6  # rad/s slack before a turn counts as too sharp
 
@@ -138,6 +140,24 @@ def _collision_reason(layout: Layout, config: NavConfig, obs: np.ndarray,
             f"{ROBOT_RADIUS:.2f} m (the robot's radius) away from it and draw again.")
 
 
+def _check_commanded_path(layout: Layout, config: NavConfig, pts: np.ndarray,
+                          human: tuple[float, float, float]) -> None:
+    """Reject a path whose command points touch anything, up to its very end.
+
+    The execution stops once the robot is within the goal radius of the end, so the last
+    ~20 cm are checked here, geometrically, with the same geometry the simulator uses.
+    """
+    d_obs, _, _ = Boxes.from_layout(layout).nearest(pts)
+    d_h = np.hypot(pts[:, 0] - human[0], pts[:, 1] - human[1])
+    bad = (d_obs.min(axis=1) < ROBOT_RADIUS) | (d_h < ROBOT_RADIUS + config.human_radius) | (
+        ~layout.contains(pts))
+    if bad.any():
+        i = int(np.argmax(bad))
+        obs = np.zeros(4 + 2 * layout.n_obstacles)
+        obs[0], obs[4::2] = d_h[i], d_obs[i]
+        raise DemoRejected("collision", _collision_reason(layout, config, obs, pts[i]))
+
+
 # -- the spline -----------------------------------------------------------------------------
 @dataclass(frozen=True)
 class _Spline:
@@ -149,16 +169,22 @@ class _Spline:
 
 
 def _fit_spline(pts: np.ndarray) -> _Spline:
-    # Drop repeated points (a mouse at rest): the parameter must increase strictly.
-    step = np.hypot(*np.diff(pts[:, :2], axis=0).T)
-    keep = np.concatenate([[True], step > 1e-4])
-    pts = pts[keep]
+    # Thin out points closer than 0.1 mm along the stroke (a mouse at rest, or a stroke drawn
+    # with very many points): the spline parameter must increase strictly. Measured along the
+    # cumulative length, so a long run of tiny steps still keeps one point per 0.1 mm.
     chord = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts[:, :2], axis=0).T))])
+    _, first = np.unique(np.floor(chord / 1e-4), return_index=True)
+    keep = np.union1d(first, [len(pts) - 1])
+    pts, chord = pts[keep], chord[keep]
+    if chord[-1] - chord[-2] < 1e-4:  # the forced last point may sit on its predecessor
+        pts, chord = np.delete(pts, -2, axis=0), np.delete(chord, -2)
     k = chord / chord[-1]
     m = len(pts)
     degree = min(3, m - 1)
     smoothing = m * SMOOTHING**2 if m > degree + 1 else 0.0
-    tck, _ = splprep([pts[:, 0], pts[:, 1]], u=k, k=degree, s=smoothing)
+    weights = np.ones(m)
+    weights[[0, -1]] = END_WEIGHT  # the robot starts where the participant started drawing
+    tck, _ = splprep([pts[:, 0], pts[:, 1]], u=k, w=weights, k=degree, s=smoothing)
     # Evaluate densely, then re-measure arc length on the dense polyline.
     n_dense = int(np.clip(chord[-1] / DENSE_SPACING, 200, 20_000))
     kk = np.linspace(0.0, 1.0, n_dense)
@@ -268,6 +294,7 @@ def process_stroke(stroke: Stroke, *, config: NavConfig | None = None,
         raise DemoRejected("too_sharp", f"The path turns too sharply for the robot near "
                            f"x={x:.2f}, y={y:.2f} (it turns at most {OMEGA_MAX:.0f} rad/s); "
                            "draw a wider curve or slow down there.")
+    _check_commanded_path(layout, config, cmd_pts[0, : n_steps[0] + 1], scenario.human)
     if n_steps.max() > config.max_steps:
         raise DemoRejected("too_long", f"Following this path takes {n_steps.max() * DT:.0f} s; "
                            f"the robot must reach its goal within {config.max_steps * DT:.0f} s. "

@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sim.layout import get_layout
+from sim.layout import LayoutError, get_layout
 from sim.sensing import obs_dim, observation_names
 from trainer.demos import PROCESSING_VERSION, ProcessedDemo
 from trainer.stroke import Stroke
@@ -41,6 +41,10 @@ from trainer.transitions import Transitions
 
 FORMAT = "navstudy-demoset"
 VERSION = 1
+
+
+_ARRAYS = ("obs", "action", "reward", "next_obs", "terminated", "demo", "execution", "strokes",
+           "summaries")
 
 
 class DemoSetError(ValueError):
@@ -117,20 +121,32 @@ def load_demoset(path: str | Path) -> DemoSet:
         raise DemoSetError(f"demo set {path} does not exist")
     try:
         with np.load(path, allow_pickle=False) as z:
+            if not hasattr(z, "files"):
+                raise ValueError("a single array, not an archive")
             data = {k: z[k] for k in z.files}
-    except (OSError, ValueError) as err:
-        raise DemoSetError(f"{path} is not a demo set (.npz): {err}") from None
+    except Exception as err:  # noqa: BLE001 - any unreadable file is the same user error
+        raise DemoSetError(f"{path} is not a demo set (.npz): not a NumPy archive ("
+                           f"{type(err).__name__})") from None
     try:
         meta = json.loads(str(data["meta"]))
     except (KeyError, json.JSONDecodeError):
         raise DemoSetError(f"{path} is not a {FORMAT} file (no meta)") from None
+    if not isinstance(meta, dict):
+        raise DemoSetError(f"{path} is not a {FORMAT} file (meta is not an object)")
     if meta.get("format") != FORMAT or meta.get("version") != VERSION:
         raise DemoSetError(f"{path}: expected {FORMAT} version {VERSION}, got "
                            f"{meta.get('format')} version {meta.get('version')}")
+    missing = sorted(set(_ARRAYS) - set(data))
+    if missing:
+        raise DemoSetError(f"{path}: missing arrays {', '.join(missing)}")
+    try:
+        layout = get_layout(meta.get("layout"))
+    except LayoutError as err:
+        raise DemoSetError(f"{path}: {err}") from None
     t = Transitions(data["obs"], data["action"], data["reward"], data["next_obs"],
                     data["terminated"].astype(bool))
     n = t.size
-    expected_dim = obs_dim(get_layout(meta["layout"]))
+    expected_dim = obs_dim(layout)
     if t.obs.shape != (n, expected_dim) or t.next_obs.shape != (n, expected_dim):
         raise DemoSetError(f"{path}: observations must be (T, {expected_dim}) for layout "
                            f"{meta['layout']!r}, got {t.obs.shape}")

@@ -49,9 +49,13 @@ def load_stroke(path: str | Path) -> Stroke:
     """Read a stroke JSON file, with a clear error for a missing or malformed file."""
     path = Path(path)
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise StrokeFileError(f"stroke file {path} does not exist") from None
+    except IsADirectoryError:
+        raise StrokeFileError(f"{path} is a directory, not a stroke file") from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise StrokeFileError(f"{path} cannot be read as a JSON text file ({err})") from None
     try:
         return Stroke.model_validate_json(text)
     except ValidationError as err:

@@ -81,17 +81,45 @@ class Actor(nn.Module):
 
 
 class Critic(nn.Module):
-    """Twin Q networks Q1, Q2 over (normalised observation, action in [-1, 1])."""
+    """Twin Q networks Q1, Q2 over (normalised observation, action in [-1, 1]).
 
-    def __init__(self, obs_dim: int, hidden: tuple[int, ...]) -> None:
+    Both critics' weights are stacked, ``(2, in, out)`` per layer, so one batched matmul
+    (``baddbmm``) evaluates both: half the kernel launches of two separate MLPs, same maths.
+    Initialised like ``nn.Linear`` (uniform in +-1/sqrt(fan_in)).
+    """
+
+    def __init__(self, obs_dim: int, hidden: tuple[int, ...], n_critics: int = 2) -> None:
         super().__init__()
-        self.q1 = mlp(obs_dim + 2, 1, hidden)
-        self.q2 = mlp(obs_dim + 2, 1, hidden)
+        dims = [obs_dim + 2, *hidden, 1]
+        self.weights = nn.ParameterList()
+        self.biases = nn.ParameterList()
+        for n_in, n_out in zip(dims[:-1], dims[1:], strict=True):
+            bound = 1.0 / np.sqrt(n_in)
+            self.weights.append(nn.Parameter(torch.empty(n_critics, n_in, n_out).uniform_(
+                -bound, bound)))
+            self.biases.append(nn.Parameter(torch.empty(n_critics, 1, n_out).uniform_(
+                -bound, bound)))
 
-    def forward(self, obs_n: torch.Tensor, action: torch.Tensor) -> tuple[torch.Tensor,
-                                                                          torch.Tensor]:
+    def forward(self, obs_n: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        """``(2, B)``: Q1 and Q2 for every row."""
         x = torch.cat([obs_n, action], dim=-1)
-        return self.q1(x).squeeze(-1), self.q2(x).squeeze(-1)
+        h = x.unsqueeze(0).expand(len(self.weights[0]), *x.shape)
+        last = len(self.weights) - 1
+        for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
+            h = torch.baddbmm(b, h, w)
+            if i < last:
+                h = torch.relu(h)
+        return h.squeeze(-1)
+
+    def q1(self, obs_n: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        """``(B,)``: Q1 alone (what the actor maximises)."""
+        h = torch.cat([obs_n, action], dim=-1)
+        last = len(self.weights) - 1
+        for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
+            h = torch.addmm(b[0], h, w[0])
+            if i < last:
+                h = torch.relu(h)
+        return h.squeeze(-1)
 
 
 def soft_update(target: nn.Module, source: nn.Module, tau: float) -> None:
@@ -112,8 +140,12 @@ class TD3BC:
         self.critic = Critic(obs_dim, config.hidden).to(self.device)
         self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
-        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=config.actor_lr)
-        self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=config.critic_lr)
+        # fused Adam: one kernel per step for all parameters (gradients here are contiguous,
+        # which fused Adam on CPU needs to be correct)
+        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=config.actor_lr,
+                                          fused=True)
+        self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=config.critic_lr,
+                                           fused=True)
         self.updates = 0
         self.lambda_rl, self.lambda_bc = config.lambda_rl, config.lambda_bc
 
@@ -162,19 +194,19 @@ class TD3BC:
         with torch.no_grad():
             smooth = (noise * c.policy_noise).clamp(-c.noise_clip, c.noise_clip)
             next_a = (self.actor_target(next_n) + smooth).clamp(-1.0, 1.0)
-            tq1, tq2 = self.critic_target(next_n, next_a)
-            target = batch.reward + c.gamma * batch.not_done * torch.minimum(tq1, tq2)
-        q1, q2 = self.critic(obs_n, batch.action)
-        critic_loss = ((q1 - target) ** 2).mean() + ((q2 - target) ** 2).mean()
+            tq = self.critic_target(next_n, next_a)
+            target = batch.reward + c.gamma * batch.not_done * tq.min(dim=0).values
+        q = self.critic(obs_n, batch.action)
+        critic_loss = ((q - target) ** 2).mean(dim=1).sum()  # Q1 loss + Q2 loss
         self.critic_opt.zero_grad(set_to_none=True)
         critic_loss.backward()
         self.critic_opt.step()
         self.updates += 1
-        out = {"critic_loss": critic_loss.detach(), "q_mean": q1.detach().mean()}
+        out = {"critic_loss": critic_loss.detach(), "q_mean": q[0].detach().mean()}
 
         if self.updates % c.policy_delay == 0:
             pi = self.actor(obs_n)
-            j = self.critic.q1(torch.cat([obs_n, pi], dim=-1)).mean()
+            j = self.critic.q1(obs_n, pi).mean()
             d = batch.n_demo
             bc = ((pi[:d] - batch.action[:d]) ** 2).sum(dim=-1).mean()
             actor_loss = -self.lambda_rl * j + self.lambda_bc * bc
