@@ -1,8 +1,9 @@
 """Episode placement: exact scenarios, jitter around a scenario, or random free placement.
 
-Training (seed paper, "Training"): with probability ``p_env`` an episode is placed around one of
-the layout's scenarios (human, robot start and goal jittered), otherwise robot, human and goal are
-placed uniformly at random in the free space. All sampling is vectorised over episodes and draws
+Training (seed paper, "Training"): with probability ``p_env`` robot, human and goal are placed
+uniformly at random in the free space, otherwise the episode is placed around one of the
+layout's scenarios (human, robot start and goal jittered); see ``NavConfig.p_env`` for why.
+All sampling is vectorised over episodes and draws
 from the ``numpy.random.Generator`` it is given, so a seed fixes every placement.
 """
 
@@ -154,8 +155,8 @@ class Placer:
         return Placement(*(np.where(ok, j, e) for j, e in zip(jitter, exact, strict=True)))
 
     def training(self, rng: np.random.Generator, n: int) -> Placement:
-        """Training placement: around a scenario with probability p_env, random otherwise."""
-        near = rng.random(n) < self.config.p_env
+        """Training placement: random with probability p_env, around a scenario otherwise."""
+        near = rng.random(n) >= self.config.p_env
         k = int(near.sum())
         parts = [self.around_scenarios(rng, k), self.random(rng, n - k)]
         order = np.argsort(~near, kind="stable")  # rows of `near` first, in order

@@ -73,12 +73,13 @@ class ReplayBuffer(_Store):
 class DemoBuffer(_Store):
     """All demonstration transitions, loaded once and never changed."""
 
-    def __init__(self, demos: Transitions, device: torch.device) -> None:
+    def __init__(self, demos: Transitions, agent: TD3BC) -> None:
+        device = agent.device
         super().__init__(demos.size, demos.obs.shape[1], device)
         t = lambda a: torch.as_tensor(np.asarray(a), dtype=torch.float32)  # noqa: E731
         self.obs[:] = t(demos.obs).to(device)
         self.next_obs[:] = t(demos.next_obs).to(device)
-        self.action[:] = t(TD3BC.unscale(demos.action)).to(device)
+        self.action[:] = t(agent.unscale(demos.action)).to(device)
         self.reward[:] = t(demos.reward).to(device)
         self.not_done[:] = 1.0 - t(demos.terminated).to(device)
         self.size = demos.size

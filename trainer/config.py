@@ -34,6 +34,11 @@ class TrainConfig:
     expl_noise: float = 0.2  # std of Gaussian exploration noise (actor space [-1, 1])
     policy_noise: float = 0.05  # std of target policy smoothing noise (actor space)
     noise_clip: float = 0.1  # (decision) clip of the target smoothing noise, 2 x its std
+    # (decision) slowest speed the policy commands: the demonstrations' own lower bound
+    # (participants choose 0.10-0.25 m/s). The env accepts v >= 0, but a policy that may stop
+    # learns to freeze wherever it is unsure (standing still never collides); one that acts in
+    # the demonstrated speed range cannot.
+    v_min: float = 0.10
     # behavioural cloning (Nair et al. style: BC only on the demo half of each batch)
     lambda_rl: float = 10 / 3  # weight of the RL objective J before the switch
     lambda_bc: float = 20 / 3  # weight of the BC loss before the switch
@@ -134,9 +139,9 @@ def _as_bool(name: str, value: Any) -> bool:
 
 
 def _fast() -> TrainConfig:
-    # 40 epochs of 2500 interactions = 20 k updates after a 5 k-step pre-fill; switch epochs at
+    # 60 epochs of 2500 interactions = 30 k updates after a 5 k-step pre-fill; switch epochs at
     # the paper's fractions of the run.
-    epochs = 40
+    epochs = 60
     return TrainConfig(prefill_steps=5_000, epochs=epochs, steps_per_epoch=2500,
                        lambda_switch_epoch=round(epochs * 350 / 800),
                        lr_drop_epoch=round(epochs * 650 / 800), checkpoint_every=5)

@@ -14,7 +14,6 @@ import numpy as np
 import torch
 from torch import nn
 
-from sim.robot import ACTION_HIGH, ACTION_LOW
 from trainer.td3bc import TD3BC, Actor, Normalizer
 
 TORCHSCRIPT = "policy.ts"
@@ -24,12 +23,13 @@ ONNX = "policy.onnx"
 class ExportedPolicy(nn.Module):
     """normalise -> actor -> scale to the action bounds."""
 
-    def __init__(self, normalizer: Normalizer, actor: Actor) -> None:
+    def __init__(self, normalizer: Normalizer, actor: Actor, low: np.ndarray,
+                 high: np.ndarray) -> None:
         super().__init__()
         self.normalizer = normalizer
         self.actor = actor
-        self.register_buffer("low", torch.as_tensor(ACTION_LOW, dtype=torch.float32))
-        self.register_buffer("high", torch.as_tensor(ACTION_HIGH, dtype=torch.float32))
+        self.register_buffer("low", torch.as_tensor(low, dtype=torch.float32))
+        self.register_buffer("high", torch.as_tensor(high, dtype=torch.float32))
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         u = self.actor(self.normalizer(obs))
@@ -42,7 +42,7 @@ def exported_module(agent: TD3BC) -> ExportedPolicy:
     norm.load_state_dict(agent.normalizer.state_dict())
     actor = Actor(agent.obs_dim, agent.config.hidden)
     actor.load_state_dict(agent.actor.state_dict())
-    return ExportedPolicy(norm.cpu(), actor.cpu()).eval()
+    return ExportedPolicy(norm.cpu(), actor.cpu(), agent.low, agent.high).eval()
 
 
 def export_policy(agent: TD3BC, out_dir: str | Path) -> dict[str, Path]:

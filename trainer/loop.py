@@ -104,7 +104,7 @@ class Trainer:
                              f"layout {self.layout.name!r} needs {obs_dim}")
         self.agent = TD3BC(obs_dim, config)
         device = self.agent.device
-        self.demo_buffer = DemoBuffer(demos.transitions, device)
+        self.demo_buffer = DemoBuffer(demos.transitions, self.agent)
         self.buffer = ReplayBuffer(min(config.buffer_size, config.prefill_steps
                                        + config.epochs * config.steps_per_epoch), obs_dim, device)
         self.np_rng = np.random.default_rng([config.seed, 1])  # exploration actions
@@ -118,7 +118,7 @@ class Trainer:
     # -- phases --------------------------------------------------------------------------
     def _step_env(self, action_u: np.ndarray) -> None:
         obs = self.obs
-        next_obs, reward, term, trunc, info = self.env.step(TD3BC.scale(action_u))
+        next_obs, reward, term, trunc, info = self.env.step(self.agent.scale(action_u))
         done = term | (trunc & self.config.timeout_is_terminal)
         self.buffer.add(obs, action_u, reward, info["final_obs"], done)
         self.obs = next_obs
@@ -185,7 +185,7 @@ class Trainer:
 
     def policy(self, obs: np.ndarray) -> np.ndarray:
         """Deterministic physical actions (v, omega) for raw observations."""
-        return TD3BC.scale(self.agent.act(obs))
+        return self.agent.scale(self.agent.act(obs))
 
     # -- the whole run -------------------------------------------------------------------
     def train(self, resume: bool = True) -> TrainResult:

@@ -95,9 +95,11 @@ def _front_curve(frame: _Frame, boxes: Boxes, layout: Layout, sc: Scenario,
     def offsets(side: float) -> np.ndarray:
         return (l_h + side * radius) * bump
 
-    front = float(np.sign(facing @ frame.n)) or 1.0
-    candidates = [front, -front] if abs(facing @ frame.n) > 0.3 else sorted(
-        (1.0, -1.0), key=lambda s: abs(l_h + s * radius))
+    if abs(facing @ frame.n) > 0.3:  # pass on the side the human faces
+        front = float(np.sign(facing @ frame.n))
+    else:  # facing along the path: a person passes, every time, on the roomier side
+        front = _room_on_side(frame, boxes, layout, t, bump)
+    candidates = [front, -front]
     side = next((s for s in candidates if _free(boxes, layout, frame.world(t, offsets(s)))),
                 candidates[0])
     lat = offsets(side)

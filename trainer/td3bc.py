@@ -12,7 +12,7 @@ fixed demonstration buffer, merges them, and
 - and moves the target networks by Polyak averaging (tau).
 
 Observations are normalised with fixed statistics (see :class:`Normalizer`); the actor works in
-[-1, 1]^2 and :meth:`TD3BC.scale` maps that to (v, omega) bounds.
+[-1, 1]^2 and :meth:`TD3BC.scale` maps that to the policy's (v, omega) bounds.
 """
 
 from __future__ import annotations
@@ -122,6 +122,12 @@ class Critic(nn.Module):
         return h.squeeze(-1)
 
 
+def policy_bounds(config: TrainConfig) -> tuple[np.ndarray, np.ndarray]:
+    """(v, omega) bounds the policy's [-1, 1] outputs are scaled to (within the env's)."""
+    low = np.array([config.v_min, ACTION_LOW[1]])
+    return np.maximum(low, ACTION_LOW), ACTION_HIGH.copy()
+
+
 def soft_update(target: nn.Module, source: nn.Module, tau: float) -> None:
     """target <- (1 - tau) target + tau source, in place."""
     with torch.no_grad():
@@ -135,6 +141,7 @@ class TD3BC:
         self.config = config
         self.device = torch.device(config.device)
         self.obs_dim = obs_dim
+        self.low, self.high = policy_bounds(config)
         self.normalizer = Normalizer(obs_dim).to(self.device)
         self.actor = Actor(obs_dim, config.hidden).to(self.device)
         self.critic = Critic(obs_dim, config.hidden).to(self.device)
@@ -150,17 +157,15 @@ class TD3BC:
         self.lambda_rl, self.lambda_bc = config.lambda_rl, config.lambda_bc
 
     # -- actions -------------------------------------------------------------------------
-    @staticmethod
-    def scale(u: torch.Tensor | np.ndarray) -> np.ndarray:
-        """Actor space [-1, 1]^2 -> physical (v m/s, omega rad/s)."""
+    def scale(self, u: torch.Tensor | np.ndarray) -> np.ndarray:
+        """Actor space [-1, 1]^2 -> physical (v m/s, omega rad/s) within the policy bounds."""
         u = np.asarray(u, dtype=np.float64)
-        return ACTION_LOW + (u + 1.0) * 0.5 * (ACTION_HIGH - ACTION_LOW)
+        return self.low + (u + 1.0) * 0.5 * (self.high - self.low)
 
-    @staticmethod
-    def unscale(a: np.ndarray) -> np.ndarray:
-        """Physical (v, omega) -> actor space [-1, 1]^2."""
+    def unscale(self, a: np.ndarray) -> np.ndarray:
+        """Physical (v, omega) -> actor space [-1, 1]^2 (clipped to the policy bounds)."""
         a = np.asarray(a, dtype=np.float64)
-        return np.clip(2.0 * (a - ACTION_LOW) / (ACTION_HIGH - ACTION_LOW) - 1.0, -1.0, 1.0)
+        return np.clip(2.0 * (a - self.low) / (self.high - self.low) - 1.0, -1.0, 1.0)
 
     @torch.no_grad()
     def act(self, obs: np.ndarray) -> np.ndarray:

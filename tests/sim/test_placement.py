@@ -85,8 +85,8 @@ def test_training_is_valid(name):
 
 
 @pytest.mark.parametrize("name", LAYOUTS)
-def test_training_p_env_one_stays_near_scenarios(name):
-    p = placer(name, p_env=1.0)
+def test_training_p_env_zero_stays_near_scenarios(name):
+    p = placer(name, p_env=0.0)
     pl = p.training(np.random.default_rng(3), N)
     check_shapes(pl, N)
     assert p.valid(pl).all()
@@ -94,8 +94,8 @@ def test_training_p_env_one_stays_near_scenarios(name):
 
 
 @pytest.mark.parametrize("name", LAYOUTS)
-def test_training_p_env_zero_covers_layout(name):
-    p = placer(name, p_env=0.0)
+def test_training_p_env_one_covers_layout(name):
+    p = placer(name, p_env=1.0)
     cfg = p.config
     pl = p.training(np.random.default_rng(4), N)
     check_shapes(pl, N)
@@ -114,9 +114,9 @@ def test_training_p_env_zero_covers_layout(name):
     assert near.mean() < 0.1
 
 
-def test_training_p_env_zero_spread_exceeds_p_env_one():
-    far = placer("room", p_env=0.0).training(np.random.default_rng(5), N)
-    near = placer("room", p_env=1.0).training(np.random.default_rng(5), N)
+def test_training_p_env_one_spread_exceeds_p_env_zero():
+    far = placer("room", p_env=1.0).training(np.random.default_rng(5), N)
+    near = placer("room", p_env=0.0).training(np.random.default_rng(5), N)
     width = get_layout("room").bounds[2] - get_layout("room").bounds[0]
     assert far.human[:, 0].std() > width / 5
     assert far.human[:, 0].std() > 2 * near.human[:, 0].std()
