@@ -188,7 +188,10 @@ def _overrides(pairs: list[str]) -> dict:
         key, sep, value = pair.partition("=")
         if not sep:
             raise CLIError(f"--set expects FIELD=VALUE, got {pair!r}")
-        out[key.strip()] = json.loads(value) if value[:1] in "[{" else value
+        try:
+            out[key.strip()] = json.loads(value) if value[:1] in "[{" else value
+        except json.JSONDecodeError as err:
+            raise CLIError(f"--set {key}: {value!r} is not valid JSON ({err.msg})") from None
     return out
 
 
@@ -226,7 +229,10 @@ def _train(args: argparse.Namespace) -> int:
         return True
 
     trainer = Trainer(config, demos, out_dir=args.out, callback=progress)
-    result = trainer.train(resume=not args.no_resume)
+    try:
+        result = trainer.train(resume=not args.no_resume)
+    except ValueError as err:  # a checkpoint that cannot be resumed with these settings
+        raise CLIError(f"{args.out}: {err}") from None
     print(file=sys.stderr)
     paths = finalize(trainer, args.out)
     wall = time.perf_counter() - t0

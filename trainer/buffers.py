@@ -63,11 +63,20 @@ class ReplayBuffer(_Store):
 
     def state_dict(self) -> dict:
         # keep the ring order so the resumed buffer overwrites the same rows
-        return {**super().state_dict(), "ptr": self.ptr}
+        return {**super().state_dict(), "ptr": self.ptr, "capacity": self.capacity}
 
     def load_state_dict(self, state: dict) -> None:
-        super().load_state_dict(state)
-        self.ptr = int(state["ptr"])
+        if int(state.get("capacity", self.capacity)) == self.capacity:
+            super().load_state_dict(state)
+            self.ptr = int(state["ptr"])
+            return
+        # Another capacity (a resumed run with more epochs): keep the newest rows, oldest first.
+        ptr, n = int(state["ptr"]), int(state["size"])
+        order = torch.cat([torch.arange(ptr, n), torch.arange(0, ptr)]) if n else torch.arange(0)
+        keep = order[-self.capacity:]
+        chrono = {k: state[k][keep] for k in ("obs", "next_obs", "action", "reward", "not_done")}
+        super().load_state_dict({**chrono, "size": len(keep)})
+        self.ptr = len(keep) % self.capacity
 
 
 class DemoBuffer(_Store):

@@ -108,16 +108,15 @@ class TrainConfig:
         if unknown:
             raise ValueError(f"unknown training config field(s): {', '.join(unknown)}; known: "
                              f"{', '.join(sorted(known))}")
-        clean = {}
-        for name, value in overrides.items():
-            if name == "hidden":
-                value = tuple(int(v) for v in value)
-            elif isinstance(getattr(self, name), bool):
-                value = _as_bool(name, value)
-            else:
-                value = type(getattr(self, name))(value)
-            clean[name] = value
+        clean = {name: _coerce(name, getattr(self, name), value)
+                 for name, value in overrides.items()}
         return replace(self, **clean)
+
+    def resume_compatible(self, other: TrainConfig) -> list[str]:
+        """Fields that differ from ``other`` and would make a resumed run a different run."""
+        free = {"epochs", "checkpoint_every", "threads", "device"}
+        return [f.name for f in fields(self)
+                if f.name not in free and getattr(self, f.name) != getattr(other, f.name)]
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> TrainConfig:
@@ -125,6 +124,44 @@ class TrainConfig:
 
     def save(self, path: str | Path) -> None:
         Path(path).write_text(json.dumps(self.to_dict(), indent=2) + "\n")
+
+
+def _coerce(name: str, current: Any, value: Any) -> Any:
+    """Convert an override (possibly a CLI string) to the field's type, or say what is wrong."""
+    if name == "hidden":
+        if isinstance(value, str):
+            value = [v for v in value.replace("[", "").replace("]", "").split(",") if v.strip()]
+        elif isinstance(value, int | float):
+            value = [value]
+        try:
+            sizes = tuple(_as_int(name, v) for v in value)
+        except TypeError:
+            raise ValueError(f"hidden must be a list of layer sizes, got {value!r}") from None
+        if not sizes or min(sizes) < 1:
+            raise ValueError(f"hidden must be a list of positive layer sizes, got {value!r}")
+        return sizes
+    if isinstance(current, bool):
+        return _as_bool(name, value)
+    if isinstance(current, int):
+        return _as_int(name, value)
+    if isinstance(current, float):
+        try:
+            return float(value)
+        except (TypeError, ValueError):
+            raise ValueError(f"{name} must be a number, got {value!r}") from None
+    if isinstance(current, str):
+        return str(value)
+    return value
+
+
+def _as_int(name: str, value: Any) -> int:
+    try:
+        f = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be an integer, got {value!r}") from None
+    if not f.is_integer():
+        raise ValueError(f"{name} must be an integer, got {value!r}")
+    return int(f)
 
 
 def _as_bool(name: str, value: Any) -> bool:

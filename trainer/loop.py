@@ -105,6 +105,8 @@ class Trainer:
         self.agent = TD3BC(obs_dim, config)
         device = self.agent.device
         self.demo_buffer = DemoBuffer(demos.transitions, self.agent)
+        # Never more rows than the run can fill (the fast preset needs far fewer than 1e6); a
+        # resumed run with more epochs grows the buffer (ReplayBuffer.load_state_dict).
         self.buffer = ReplayBuffer(min(config.buffer_size, config.prefill_steps
                                        + config.epochs * config.steps_per_epoch), obs_dim, device)
         self.np_rng = np.random.default_rng([config.seed, 1])  # exploration actions
@@ -223,6 +225,12 @@ class Trainer:
         if state["layout"] != self.layout.name:
             raise ValueError(f"checkpoint is for layout {state['layout']!r}, not "
                              f"{self.layout.name!r}")
+        saved = TrainConfig.from_dict(state["config"])
+        differ = self.config.resume_compatible(saved)
+        if differ:
+            raise ValueError("the checkpoint was trained with other settings ("
+                             + ", ".join(f"{k}={getattr(saved, k)!r}" for k in differ)
+                             + "); use the same settings to resume, or start over")
         self.agent.load_state_dict(state["agent"])
         self.buffer.load_state_dict(state["buffer"])
         self.env.load_state_dict(state["env"])
