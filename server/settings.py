@@ -17,7 +17,7 @@ class Settings(BaseSettings):
     ``NAVSTUDY_SCENE_PORT`` (port of the participant scene).
     """
 
-    model_config = SettingsConfigDict(env_prefix="NAVSTUDY_", extra="ignore")
+    model_config = SettingsConfigDict(env_prefix="NAVSTUDY_", extra="ignore", frozen=True)
 
     data_dir: Path = Path("var")
     database_url: str | None = None

@@ -29,7 +29,10 @@ class NavConfig:
     p_env: float = 0.25
     scenario_pos_noise: float = 0.15  # (decision) m, std of the jitter around a scenario's poses
     scenario_yaw_noise: float = 0.3  # (decision) rad, std of the yaw jitter around a scenario
-    spawn_margin: float = 0.05  # (decision) m, free space kept around spawned discs
+    spawn_margin: float = 0.05  # (decision) m, free space kept around spawned humans and goals
+    # (decision) m, free space around a spawned robot: room to turn away from a wall it faces
+    # (at 0.10 m/s and 1 rad/s a Turtlebot needs ~0.1 m to turn 90 degrees)
+    robot_spawn_clearance: float = 0.25
     min_start_human_gap: float = 0.3  # (decision) m, free gap between robot and human at start
     min_goal_distance: float = 1.0  # (decision) m, random goals are at least this far away
 

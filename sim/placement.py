@@ -47,10 +47,15 @@ class Placer:
         self.boxes = Boxes.from_layout(layout)
 
     # -- validity ------------------------------------------------------------------------
-    def free(self, xy: np.ndarray, radius: float) -> np.ndarray:
-        """Whether discs of ``radius`` (+ spawn margin) at ``xy (..., 2)`` are free of boxes."""
-        r = radius + self.config.spawn_margin
+    def free(self, xy: np.ndarray, radius: float, margin: float | None = None) -> np.ndarray:
+        """Whether discs of ``radius`` (+ margin, default the spawn margin) at ``xy (..., 2)``
+        are free of boxes and inside the bounds."""
+        r = radius + (self.config.spawn_margin if margin is None else margin)
         return self.layout.contains(xy, margin=r) & (self.boxes.clearance(xy) >= r)
+
+    def robot_free(self, xy: np.ndarray) -> np.ndarray:
+        """Free for a robot start: its radius plus ``robot_spawn_clearance``."""
+        return self.free(xy, ROBOT_RADIUS, self.config.robot_spawn_clearance)
 
     def valid(self, pl: Placement) -> np.ndarray:
         """Per episode: every disc free, robot clear of the human, goal reachable and apart."""
@@ -58,7 +63,7 @@ class Placer:
         gap_rh = disc_disc_distance(pl.robot, pl.human)
         gap_gh = disc_disc_distance(pl.goal, pl.human)
         return (self.free(pl.human[:, :2], c.human_radius)
-                & self.free(pl.robot[:, :2], ROBOT_RADIUS)
+                & self.robot_free(pl.robot[:, :2])
                 & self.free(pl.goal, ROBOT_RADIUS)
                 & (gap_rh >= ROBOT_RADIUS + c.human_radius + c.min_start_human_gap)
                 & (gap_gh >= ROBOT_RADIUS + c.human_radius + c.spawn_margin))
@@ -93,7 +98,7 @@ class Placer:
         min_rh = ROBOT_RADIUS + c.human_radius + c.min_start_human_gap
 
         def ok(xy: np.ndarray, rows: np.ndarray) -> np.ndarray:
-            good = self.free(xy, ROBOT_RADIUS) & (
+            good = self.robot_free(xy) & (
                 disc_disc_distance(xy, human[rows, None, :2]) >= min_rh)
             if goal is not None:
                 good &= disc_disc_distance(xy, goal[rows, None]) >= c.min_goal_distance

@@ -1,0 +1,145 @@
+"""API schemas, named by role (``...Create`` in, ``...Public`` out)."""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+
+class _In(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class _Out(BaseModel):
+    model_config = ConfigDict(from_attributes=True)
+
+
+class LoginRequest(_In):
+    username: str = Field(min_length=1, max_length=100)
+    password: str = Field(min_length=1, max_length=200)
+
+
+class TokenPublic(BaseModel):
+    token: str
+    token_type: str = "bearer"
+
+
+class StudyCreate(_In):
+    name: str = Field(min_length=1, max_length=200)
+    description: str = Field(default="", max_length=5000)
+    demos_per_pair: int = Field(default=3, ge=3, le=5, description="kept demos per pair, 3-5")
+
+
+class StudyPublic(_Out):
+    id: int
+    name: str
+    description: str
+    demos_per_pair: int
+    created_at: datetime
+
+
+class ParticipantCreate(_In):
+    code: str | None = Field(default=None, max_length=32,
+                             description="pseudonym such as P07; generated when omitted")
+
+
+class ParticipantCreated(BaseModel):
+    id: int
+    code: str
+    invite_token: str = Field(description="shown once; only its hash is stored")
+    invite_url: str
+
+
+class ParticipantPublic(_Out):
+    id: int
+    study_id: int
+    code: str
+    consent_at: datetime | None
+    created_at: datetime
+
+
+class SessionCreate(_In):
+    kind: Literal["demonstration", "evaluation", "real_robot"]
+
+
+class SessionPublic(_Out):
+    id: int
+    participant_id: int
+    kind: str
+    started_at: datetime
+    ended_at: datetime | None
+
+
+class DemoPublic(_Out):
+    id: int
+    participant_id: int
+    session_id: int | None
+    layout: str
+    scenario: int
+    view: str | None
+    kept: bool
+    summary: dict[str, Any]
+    processing_version: int
+    n_transitions: int
+    created_at: datetime
+
+
+class DemoPatch(_In):
+    kept: bool
+
+
+class JobCreate(_In):
+    layout: str = Field(min_length=1, max_length=50)
+    preset: str = Field(default="fast", max_length=20)
+    overrides: dict[str, Any] = Field(default_factory=dict,
+                                      description="training config fields, by name")
+
+
+class Progress(BaseModel):
+    epoch: int
+    total: int
+
+
+class JobPublic(BaseModel):
+    id: int
+    participant_id: int
+    layout: str
+    preset: str
+    status: str
+    progress: Progress
+    latest_metrics: dict[str, Any] | None = None
+    policy_id: int | None = None
+    error: str | None = None
+    worker: str | None = None
+    created_at: datetime
+    started_at: datetime | None = None
+    finished_at: datetime | None = None
+
+
+class PolicyPublic(_Out):
+    id: int
+    participant_id: int
+    job_id: int | None
+    layout: str
+    config: dict[str, Any]
+    demo_set_hash: str
+    seed: int
+    code_version: str
+    fidelity: dict[str, Any] | None
+    created_at: datetime
+    files: list[str] = Field(default_factory=list)
+
+
+class SurveyCreate(_In):
+    questionnaire: str = Field(min_length=1, max_length=50)
+    session_id: int | None = None
+    condition: str | None = Field(default=None, max_length=50)
+    answers: dict[str, int] = Field(description="item id -> score 1-5")
+
+
+class SurveyPublic(BaseModel):
+    questionnaire: str
+    condition: str | None
+    stored: int

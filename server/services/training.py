@@ -1,0 +1,233 @@
+"""Training jobs: create, cancel, inspect, and run (the queue task's body).
+
+The job row is the single source of truth for status, progress and metrics; the queue task only
+says "run job N". :func:`run_job` claims the job atomically (so a duplicate enqueue or a second
+worker is harmless), trains with the trainer API, writes progress and metrics every epoch,
+honours cancel, and stores the policy. A killed worker leaves the job ``running`` with a stale
+heartbeat; :func:`recover_jobs` re-enqueues it and training resumes from its last checkpoint.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import socket
+import subprocess
+from datetime import timedelta
+
+from sqlalchemy import select, update
+from sqlalchemy.orm import Session
+
+from server.db import session_scope
+from server.errors import Conflict, Invalid, NotFound
+from server.models import EpochMetric, Participant, Policy, TrainingJob, utcnow
+from server.services.core import audit, job_dir
+from server.services.demos import demo_set, demo_set_hash
+from server.settings import Settings
+from sim.layout import LayoutError, get_layout
+from trainer.config import PRESETS, preset
+
+STALE_AFTER = timedelta(minutes=10)  # a running job without a heartbeat this long is orphaned
+
+
+def worker_id() -> str:
+    return f"{socket.gethostname()}:{os.getpid()}"
+
+
+def code_version() -> str:
+    try:
+        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
+                             text=True, timeout=5, cwd=os.path.dirname(__file__))
+        return out.stdout.strip() or "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+# -- API side -------------------------------------------------------------------------------
+def create_job(db: Session, *, participant: Participant, layout: str, preset_name: str = "fast",
+               overrides: dict | None = None, actor: str) -> TrainingJob:
+    """Validate and store a queued job (the caller enqueues it after this commit)."""
+    try:
+        get_layout(layout)
+    except LayoutError as err:
+        raise Invalid(f"layout: {err}") from None
+    if preset_name not in PRESETS:
+        raise Invalid(f"preset: unknown preset {preset_name!r}; available: "
+                      f"{', '.join(PRESETS)}")
+    try:
+        config = preset(preset_name, overrides or {})
+    except (ValueError, TypeError) as err:
+        raise Invalid(f"overrides: {err}") from None
+    demo_set(db, participant=participant, layout=layout)  # 422 when there are no kept demos
+    job = TrainingJob(participant_id=participant.id, layout=layout, preset=preset_name,
+                      config=config.to_dict(), total_epochs=config.epochs)
+    db.add(job)
+    db.flush()
+    audit(db, actor=actor, action="training_job.create", record_type="training_job",
+          record_id=job.id, detail={"layout": layout, "preset": preset_name})
+    db.commit()
+    return job
+
+
+def get_job(db: Session, job_id: int) -> TrainingJob:
+    job = db.get(TrainingJob, job_id)
+    if job is None:
+        raise NotFound(f"training job {job_id} not found")
+    return job
+
+
+def latest_metrics(db: Session, job: TrainingJob) -> dict | None:
+    row = db.scalar(select(EpochMetric).where(EpochMetric.job_id == job.id)
+                    .order_by(EpochMetric.epoch.desc()).limit(1))
+    return row.values if row else None
+
+
+def job_metrics(db: Session, job: TrainingJob) -> list[dict]:
+    return [m.values for m in db.scalars(select(EpochMetric).where(EpochMetric.job_id == job.id)
+                                         .order_by(EpochMetric.epoch))]
+
+
+def policy_of_job(db: Session, job: TrainingJob) -> Policy | None:
+    return db.scalar(select(Policy).where(Policy.job_id == job.id))
+
+
+def cancel_job(db: Session, *, job: TrainingJob, actor: str) -> TrainingJob:
+    """Queued jobs are cancelled at once; running ones stop after their current epoch."""
+    if job.status in ("succeeded", "failed", "cancelled"):
+        raise Conflict(f"training job {job.id} is already {job.status}")
+    job.cancel_requested = True
+    if job.status == "queued":
+        job.status, job.finished_at = "cancelled", utcnow()
+    audit(db, actor=actor, action="training_job.cancel", record_type="training_job",
+          record_id=job.id)
+    db.commit()
+    return job
+
+
+def get_policy(db: Session, policy_id: int) -> Policy:
+    p = db.get(Policy, policy_id)
+    if p is None:
+        raise NotFound(f"policy {policy_id} not found")
+    return p
+
+
+# -- worker side ----------------------------------------------------------------------------
+def _pid_alive(worker: str | None) -> bool:
+    if not worker:
+        return False
+    host, _, pid = worker.rpartition(":")
+    if host != socket.gethostname():
+        return True  # another machine's worker: judged by its heartbeat only
+    try:
+        os.kill(int(pid), 0)
+    except (ProcessLookupError, ValueError):
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def claim(db: Session, job_id: int, me: str) -> bool:
+    """Atomically take a queued job, or a running one whose worker is gone."""
+    job = db.get(TrainingJob, job_id)
+    if job is None or job.status not in ("queued", "running") or job.cancel_requested:
+        return False
+    if job.status == "running":
+        stale = job.heartbeat_at is None or utcnow() - job.heartbeat_at > STALE_AFTER
+        if _pid_alive(job.worker) and not stale:
+            return False
+    res = db.execute(update(TrainingJob).where(
+        TrainingJob.id == job_id, TrainingJob.status == job.status,
+        TrainingJob.worker.is_(job.worker) if job.worker is None
+        else TrainingJob.worker == job.worker).values(
+        status="running", worker=me, heartbeat_at=utcnow(),
+        started_at=job.started_at or utcnow()))
+    db.commit()
+    return res.rowcount == 1
+
+
+def orphaned_jobs(db: Session) -> list[int]:
+    """Jobs that no living worker is running: queued ones, and running ones whose worker died."""
+    out = []
+    for job in db.scalars(select(TrainingJob).where(
+            TrainingJob.status.in_(("queued", "running")))):
+        if job.status == "queued":
+            out.append(job.id)
+        elif not _pid_alive(job.worker) or job.heartbeat_at is None or (
+                utcnow() - job.heartbeat_at > STALE_AFTER):
+            out.append(job.id)
+    return out
+
+
+def run_job(job_id: int, settings: Settings) -> str:
+    """Train job ``job_id`` to completion (or cancel); returns the final status.
+
+    Called by the queue task. Safe to call twice: only one caller claims the job.
+    """
+    from trainer.artifacts import finalize
+    from trainer.config import TrainConfig
+    from trainer.evaluate import evaluate_policy
+    from trainer.export import load_torchscript_policy
+    from trainer.loop import Trainer
+
+    url = settings.db_url
+    me = worker_id()
+    with session_scope(url) as db:
+        if not claim(db, job_id, me):
+            return "skipped"
+        job = db.get(TrainingJob, job_id)
+        participant = db.get(Participant, job.participant_id)
+        demos = demo_set(db, participant=participant, layout=job.layout)
+        config = TrainConfig.from_dict(job.config)
+    out_dir = job_dir(settings, job_id)
+
+    def on_epoch(m) -> bool:
+        with session_scope(url) as db:
+            j = db.get(TrainingJob, job_id)
+            if j is None:  # the participant withdrew: stop and leave nothing behind
+                return False
+            # a resumed job re-reports no epoch twice, but be safe against duplicates
+            existing = db.scalar(select(EpochMetric).where(
+                EpochMetric.job_id == job_id, EpochMetric.epoch == m.epoch))
+            if existing is None:
+                db.add(EpochMetric(job_id=job_id, epoch=m.epoch, values=m.to_dict()))
+            j.epoch, j.heartbeat_at, j.worker = m.epoch, utcnow(), me
+            return not j.cancel_requested
+
+    try:
+        trainer = Trainer(config, demos, out_dir=out_dir, callback=on_epoch)
+        result = trainer.train(resume=True)
+        with session_scope(url) as db:
+            job = db.get(TrainingJob, job_id)
+            if job is None:
+                shutil.rmtree(out_dir, ignore_errors=True)
+                return "withdrawn"
+            if result.status == "cancelled":
+                job.status, job.finished_at = "cancelled", utcnow()
+                return "cancelled"
+        paths = finalize(trainer, out_dir)
+        ev = evaluate_policy(load_torchscript_policy(paths["torchscript"]), demos,
+                             seed=config.seed)
+        with session_scope(url) as db:
+            job = db.get(TrainingJob, job_id)
+            if job is None:
+                shutil.rmtree(out_dir, ignore_errors=True)
+                return "withdrawn"
+            fidelity = {k: v for k, v in ev.summary.items() if not isinstance(v, dict)}
+            policy = Policy(participant_id=job.participant_id, job_id=job.id, layout=job.layout,
+                            directory=str(out_dir.relative_to(settings.data_dir)),
+                            config=config.to_dict(), demo_set_hash=demo_set_hash(demos),
+                            seed=config.seed, code_version=code_version(), fidelity=fidelity)
+            db.add(policy)
+            job.status, job.finished_at = "succeeded", utcnow()
+            db.flush()
+            audit(db, actor="system", action="policy.create", record_type="policy",
+                  record_id=policy.id, detail={"job_id": job.id})
+        return "succeeded"
+    except Exception as err:
+        with session_scope(url) as db:
+            job = db.get(TrainingJob, job_id)
+            if job is not None:
+                job.status, job.finished_at = "failed", utcnow()
+                job.error = f"{type(err).__name__}: {err}"
+        raise
