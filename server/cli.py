@@ -281,6 +281,62 @@ def _bench_demos(args: argparse.Namespace) -> int:
     return 0
 
 
+def _db_upgrade(args: argparse.Namespace) -> int:
+    from server.migrate import upgrade
+    from server.settings import get_settings
+
+    url = get_settings().db_url
+    upgrade(url)
+    print(f"database at head: {url}")
+    return 0
+
+
+def _experimenter_create(args: argparse.Namespace) -> int:
+    import getpass
+
+    from server.db import session_scope
+    from server.errors import AppError
+    from server.migrate import upgrade
+    from server.services.core import create_experimenter
+    from server.settings import get_settings
+
+    password = args.password
+    if password is None:
+        password = (getpass.getpass("password: ") if sys.stdin.isatty()
+                    else sys.stdin.readline().rstrip("\n"))
+    settings = get_settings()
+    upgrade(settings.db_url)
+    try:
+        with session_scope(settings.db_url) as db:
+            exp = create_experimenter(db, username=args.name, password=password)
+    except AppError as err:
+        raise CLIError(err.message) from None
+    print(f"experimenter {exp.username!r} created (id {exp.id})")
+    return 0
+
+
+def _worker(args: argparse.Namespace) -> int:
+    import torch
+
+    from server.migrate import upgrade
+    from server.queue import run_consumer
+    from server.settings import get_settings
+
+    settings = get_settings()
+    upgrade(settings.db_url)
+    torch.set_num_threads(args.threads)  # one thread per worker process uses cores best
+    print(f"navstudy worker: queue {settings.redis_url or settings.queue_path}", flush=True)
+    run_consumer(settings, workers=1)
+    return 0
+
+
+def _serve(args: argparse.Namespace) -> int:
+    from server.serve import serve
+
+    return serve(host=args.host, port=args.port, scene_port=args.scene_port,
+                 workers=args.workers, demo=args.demo)
+
+
 def _positive_int(text: str) -> int:
     value = int(text)
     if value < 1:
@@ -340,6 +396,30 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--other-demos", help="another participant's demos to compare Frechet with")
     p.set_defaults(func=_evaluate)
+
+    db = sub.add_parser("db", help="database maintenance")
+    dsub = db.add_subparsers(dest="db", required=True, metavar="WHAT")
+    p = dsub.add_parser("upgrade", help="migrate the database to the newest schema")
+    p.set_defaults(func=_db_upgrade)
+
+    ex = sub.add_parser("experimenter", help="experimenter accounts")
+    esub = ex.add_subparsers(dest="experimenter", required=True, metavar="WHAT")
+    p = esub.add_parser("create", help="create an experimenter (password from stdin)")
+    p.add_argument("name")
+    p.add_argument("--password", help="instead of reading it from stdin")
+    p.set_defaults(func=_experimenter_create)
+
+    p = sub.add_parser("worker", help="run a training-queue consumer")
+    p.add_argument("--threads", type=_positive_int, default=1, help="torch threads")
+    p.set_defaults(func=_worker)
+
+    p = sub.add_parser("serve", help="API + dashboard + embedded workers (+ scene)")
+    p.add_argument("--host", default="127.0.0.1")
+    p.add_argument("--port", type=int, default=8000)
+    p.add_argument("--scene-port", type=int, default=8080)
+    p.add_argument("--workers", type=int, default=1, help="embedded worker processes (0: none)")
+    p.add_argument("--demo", action="store_true", help="create the demo study and print logins")
+    p.set_defaults(func=_serve)
 
     bench = sub.add_parser("bench", help="benchmarks that print figures")
     bsub = bench.add_subparsers(dest="bench", required=True, metavar="WHAT")

@@ -320,7 +320,7 @@ def _execute(stroke: Stroke, layout: Layout, human: tuple[float, float, float],
         rec_next = np.empty((n, e, world.obs_dim))
         rec_r = np.empty((n, e))
         rec_term = np.zeros((n, e), bool)
-        poses = np.empty((n + 1, e, 3))
+        poses = np.zeros((n + 1, e, 3))  # rows past an early end stay finite
         poses[0] = world.robot
         active = np.ones(e, bool)
         alive = np.zeros((n, e), bool)

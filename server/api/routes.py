@@ -5,6 +5,7 @@ These paths are a contract outside tools rely on (see the server issue and READM
 
 from __future__ import annotations
 
+import time
 from typing import Literal
 
 from fastapi import APIRouter, Query, Response, status
@@ -151,10 +152,14 @@ def list_questionnaires() -> list[dict]:
              status_code=201, tags=["demonstrations"],
              responses={422: {"description": "the stroke is rejected; detail says why"}})
 def submit_demo(participant_id: int, stroke: Stroke, db: SessionDep, who: PrincipalDep,
-                session_id: int | None = None):
+                response: Response, session_id: int | None = None):
     owned(who, participant_id)
-    return demos.submit_demo(db, participant=core.get_participant(db, participant_id),
-                             stroke=stroke, session_id=session_id)
+    t0 = time.perf_counter()
+    row = demos.submit_demo(db, participant=core.get_participant(db, participant_id),
+                            stroke=stroke, session_id=session_id)
+    # the stroke processing time, so clients (and `navstudy bench api`) can tell it apart
+    response.headers["Server-Timing"] = f"processing;dur={(time.perf_counter() - t0) * 1e3:.2f}"
+    return row
 
 
 @router.get("/participants/{participant_id}/demonstrations", response_model=list[DemoPublic],

@@ -158,6 +158,14 @@ def get_participant(db: Session, participant_id: int) -> Participant:
     return p
 
 
+def new_invite_token(db: Session, *, participant: Participant) -> str:
+    """Replace a participant's invite token (the old link stops working)."""
+    token = new_token()
+    participant.invite_token_hash = token_hash(token)
+    db.commit()
+    return token
+
+
 def participant_for_token(db: Session, token: str) -> Participant | None:
     """The participant an invite token belongs to (withdrawn participants no longer exist)."""
     return db.scalar(select(Participant).where(
