@@ -337,6 +337,21 @@ def _serve(args: argparse.Namespace) -> int:
                  workers=args.workers, demo=args.demo)
 
 
+def _bench_api(args: argparse.Namespace) -> int:
+    from server.bench_api import bench_api
+
+    r = bench_api(participants=args.participants, strokes=args.strokes)
+    if args.json:
+        print(json.dumps(r, indent=2))
+        return 0
+    print(f"{r['requests']} requests from {r['participants']} participants, {r['errors']} "
+          f"errors, {r['requests_per_s']} req/s; latency p50 {r['latency_ms']['p50']} ms, p99 "
+          f"{r['latency_ms']['p99']} ms; excluding processing p50 "
+          f"{r['latency_excluding_processing_ms']['p50']} ms, p99 "
+          f"{r['latency_excluding_processing_ms']['p99']} ms")
+    return 0
+
+
 def _positive_int(text: str) -> int:
     value = int(text)
     if value < 1:
@@ -432,6 +447,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true")
     p.add_argument("--repeats", type=_positive_int, default=3)
     p.set_defaults(func=_bench_demos)
+    p = bsub.add_parser("api", help="concurrent participants submitting strokes over HTTP")
+    p.add_argument("--json", action="store_true")
+    p.add_argument("--participants", type=_positive_int, default=24)
+    p.add_argument("--strokes", type=_positive_int, default=10)
+    p.set_defaults(func=_bench_api)
     return parser
 
 
