@@ -10,9 +10,17 @@ STAMP := $(VENV)/.navstudy-installed
 # pip resolve torch through the project would fetch a multi-GB CUDA build instead.
 TORCH := torch==2.13.0
 
-.PHONY: test run lint setup clean
+.PHONY: test run lint setup clean chromium
 
-setup: $(STAMP)
+setup: $(STAMP) chromium
+
+# Debian's chromium for the browser tests (Playwright drives it; it never downloads a browser).
+# Installed with apt when running as root; elsewhere the browser tests skip with a reason.
+chromium:
+	@test -x /usr/bin/chromium || { \
+		if [ "$$(id -u)" = 0 ]; then \
+			apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium; \
+		else echo "note: /usr/bin/chromium missing and not root: browser tests will skip"; fi; }
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -24,7 +32,7 @@ $(STAMP): pyproject.toml
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
 
-test: lint
+test: lint chromium
 	$(PY) -m pytest
 
 # The platform on SQLite in ./var: API + dashboard on 127.0.0.1:8000, one embedded worker, and a
