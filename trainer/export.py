@@ -7,6 +7,7 @@ else of navstudy to run a policy.
 
 from __future__ import annotations
 
+import logging
 import warnings
 from pathlib import Path
 
@@ -55,11 +56,17 @@ def export_policy(agent: TD3BC, out_dir: str | Path) -> dict[str, Path]:
     torch.jit.save(torch.jit.script(module), ts_path)
     onnx_path = out_dir / ONNX
     batch = torch.export.Dim("batch", min=1)
-    with warnings.catch_warnings():  # the exporter is chatty about its own internals
+    # the exporter is chatty about its own internals (warnings, and log lines about optional
+    # torchvision operators this policy does not use)
+    quiet = logging.getLogger("torch.onnx")
+    level = quiet.level
+    quiet.setLevel(logging.ERROR)
+    with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         torch.onnx.export(module, (example,), onnx_path, input_names=["obs"],
                           output_names=["action"], dynamic_shapes=({0: batch},), dynamo=True,
                           external_data=False, verbose=False)
+    quiet.setLevel(level)
     return {"torchscript": ts_path, "onnx": onnx_path}
 
 
