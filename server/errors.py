@@ -64,6 +64,12 @@ def install_handlers(app: FastAPI) -> None:
             {"field": _field(tuple(e.get("loc", ()))), "message": e.get("msg", "")}
             for e in errors[:50]]}, status_code=422)
 
+    @app.exception_handler(OverflowError)
+    async def _overflow(_: Request, exc: OverflowError) -> JSONResponse:
+        # an id or number beyond what the database stores (e.g. 2**63): no such record
+        return JSONResponse({"detail": "a number in the request is out of range"},
+                            status_code=422)
+
     @app.exception_handler(Exception)
     async def _unexpected(_: Request, exc: Exception) -> JSONResponse:
         log.exception("unhandled error", exc_info=exc)

@@ -71,6 +71,7 @@ class Study(Base):
     name: Mapped[str] = mapped_column(String(200), unique=True)
     description: Mapped[str] = mapped_column(Text, default="")
     demos_per_pair: Mapped[int] = mapped_column(Integer, default=3)
+    codes_issued: Mapped[int] = mapped_column(Integer, default=0)  # P01.. never reused
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
     participants: Mapped[list[Participant]] = relationship(
         back_populates="study", cascade="all, delete-orphan", passive_deletes=True)

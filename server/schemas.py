@@ -5,7 +5,7 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, StrictInt
 
 
 class _In(BaseModel):
@@ -136,7 +136,7 @@ class SurveyCreate(_In):
     questionnaire: str = Field(min_length=1, max_length=50)
     session_id: int | None = None
     condition: str | None = Field(default=None, max_length=50)
-    answers: dict[str, int] = Field(description="item id -> score 1-5")
+    answers: dict[str, StrictInt] = Field(description="item id -> score 1-5 (integers only)")
 
 
 class SurveyPublic(BaseModel):

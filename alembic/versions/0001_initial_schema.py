@@ -2,7 +2,7 @@
 
 Revision ID: 0001
 Revises: 
-Create Date: 2026-12-12 07:56:59.804046
+Create Date: 2026-12-12 08:22:06.952266
 """
 
 from __future__ import annotations
@@ -43,6 +43,7 @@ def upgrade() -> None:
     sa.Column('name', sa.String(length=200), nullable=False),
     sa.Column('description', sa.Text(), nullable=False),
     sa.Column('demos_per_pair', sa.Integer(), nullable=False),
+    sa.Column('codes_issued', sa.Integer(), nullable=False),
     sa.Column('created_at', server.models.UTCDateTime(), nullable=False),
     sa.CheckConstraint('demos_per_pair BETWEEN 3 AND 5', name=op.f('ck_study_demos_per_pair')),
     sa.PrimaryKeyConstraint('id', name=op.f('pk_study')),

@@ -102,7 +102,8 @@ def get_participant(participant_id: int, db: SessionDep, who: PrincipalDep):
              tags=["participants"])
 def consent(participant_id: int, db: SessionDep, who: PrincipalDep):
     owned(who, participant_id)
-    return core.record_consent(db, participant=core.get_participant(db, participant_id))
+    return core.record_consent(db, participant=core.get_participant(db, participant_id),
+                               actor=who.actor)
 
 
 @router.delete("/participants/{participant_id}", status_code=204, tags=["participants"])
@@ -156,7 +157,7 @@ def submit_demo(participant_id: int, stroke: Stroke, db: SessionDep, who: Princi
     owned(who, participant_id)
     t0 = time.perf_counter()
     row = demos.submit_demo(db, participant=core.get_participant(db, participant_id),
-                            stroke=stroke, session_id=session_id)
+                            stroke=stroke, session_id=session_id, actor=who.actor)
     # the stroke processing time, so clients (and `navstudy bench api`) can tell it apart
     response.headers["Server-Timing"] = f"processing;dur={(time.perf_counter() - t0) * 1e3:.2f}"
     return row
@@ -261,7 +262,8 @@ def submit_survey(participant_id: int, body: SurveyCreate, db: SessionDep, who: 
     owned(who, participant_id)
     rows = surveys.submit_answers(db, participant=core.get_participant(db, participant_id),
                                   questionnaire=body.questionnaire, answers=body.answers,
-                                  condition=body.condition, session_id=body.session_id)
+                                  condition=body.condition, session_id=body.session_id,
+                                  actor=who.actor)
     return SurveyPublic(questionnaire=body.questionnaire, condition=body.condition,
                         stored=len(rows))
 

@@ -12,7 +12,7 @@ import shutil
 from datetime import timedelta
 from pathlib import Path
 
-from sqlalchemy import delete, func, select
+from sqlalchemy import delete, select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
@@ -113,24 +113,26 @@ def get_study(db: Session, study_id: int) -> Study:
 
 
 # -- participants ---------------------------------------------------------------------------
-def _next_code(db: Session, study_id: int) -> str:
-    n = db.scalar(select(func.count()).select_from(Participant)
-                  .where(Participant.study_id == study_id)) or 0
+def _next_code(db: Session, study: Study) -> str:
+    """The next unused code P01, P02, ...; a withdrawn participant's code is never reused (an
+    older export's P02 must not become someone else)."""
+    n = study.codes_issued
     while True:
         n += 1
         code = f"P{n:02d}"
-        if not db.scalar(select(Participant).where(Participant.study_id == study_id,
+        if not db.scalar(select(Participant).where(Participant.study_id == study.id,
                                                    Participant.code == code)):
+            study.codes_issued = n
             return code
 
 
 def create_participant(db: Session, *, study_id: int, code: str | None = None,
                        actor: str) -> tuple[Participant, str]:
     """A pseudonymous participant and their invite token (returned once, stored hashed)."""
-    get_study(db, study_id)
+    study = get_study(db, study_id)
     if code is not None and not CODE_RE.fullmatch(code):
         raise Invalid("code: 1-32 letters, digits, _ or - (a pseudonym such as P07, no names)")
-    code = code or _next_code(db, study_id)
+    code = code or _next_code(db, study)
     token = new_token()
     participant = Participant(study_id=study_id, code=code, invite_token_hash=token_hash(token))
     db.add(participant)
@@ -172,10 +174,11 @@ def participant_for_token(db: Session, token: str) -> Participant | None:
         Participant.invite_token_hash == token_hash(token)))
 
 
-def record_consent(db: Session, *, participant: Participant) -> Participant:
+def record_consent(db: Session, *, participant: Participant,
+                   actor: str | None = None) -> Participant:
     if participant.consent_at is None:
         participant.consent_at = utcnow()
-        audit(db, actor=f"participant:{participant.id}", action="participant.consent",
+        audit(db, actor=actor or f"participant:{participant.id}", action="participant.consent",
               record_type="participant", record_id=participant.id)
         db.commit()
     return participant

@@ -45,7 +45,7 @@ def unpack_transitions(blob: bytes) -> tuple[Transitions, np.ndarray]:
 
 
 def submit_demo(db: Session, *, participant: Participant, stroke: Stroke,
-                session_id: int | None = None) -> Demonstration:
+                session_id: int | None = None, actor: str | None = None) -> Demonstration:
     """Process and store a stroke; a rejected stroke raises 422 and stores nothing."""
     if session_id is not None:
         s = db.get(StudySession, session_id)
@@ -62,7 +62,7 @@ def submit_demo(db: Session, *, participant: Participant, stroke: Stroke,
         n_transitions=demo.transitions.size, transitions=pack_transitions(demo))
     db.add(row)
     db.flush()
-    audit(db, actor=f"participant:{participant.id}", action="demonstration.create",
+    audit(db, actor=actor or f"participant:{participant.id}", action="demonstration.create",
           record_type="demonstration", record_id=row.id)
     db.commit()  # committed before anyone is told it was saved
     return row

@@ -19,7 +19,8 @@ LONG_COLUMNS = ("participant", "session_id", "questionnaire", "condition", "item
 
 def submit_answers(db: Session, *, participant: Participant, questionnaire: str,
                    answers: dict[str, int], condition: str | None = None,
-                   session_id: int | None = None) -> list[SurveyResponse]:
+                   session_id: int | None = None,
+                   actor: str | None = None) -> list[SurveyResponse]:
     """Store a complete questionnaire (all items) in one transaction."""
     try:
         validate_answers(questionnaire, answers, condition)
@@ -34,7 +35,7 @@ def submit_answers(db: Session, *, participant: Participant, questionnaire: str,
                            score=score) for item, score in answers.items()]
     db.add_all(rows)
     db.flush()
-    audit(db, actor=f"participant:{participant.id}", action="survey.submit",
+    audit(db, actor=actor or f"participant:{participant.id}", action="survey.submit",
           record_type="survey_response", record_id=rows[0].id,
           detail={"questionnaire": questionnaire, "items": len(rows)})
     db.commit()  # committed before the participant is told it was saved
