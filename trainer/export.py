@@ -24,13 +24,13 @@ ONNX = "policy.onnx"
 class ExportedPolicy(nn.Module):
     """normalise -> actor -> scale to the action bounds."""
 
-    def __init__(self, normalizer: Normalizer, actor: Actor, low: np.ndarray,
-                 high: np.ndarray) -> None:
+    def __init__(self, normalizer: Normalizer, actor: Actor, low: torch.Tensor,
+                 high: torch.Tensor) -> None:
         super().__init__()
         self.normalizer = normalizer
         self.actor = actor
-        self.register_buffer("low", torch.as_tensor(low, dtype=torch.float32))
-        self.register_buffer("high", torch.as_tensor(high, dtype=torch.float32))
+        self.register_buffer("low", low.float())
+        self.register_buffer("high", high.float())
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         u = self.actor(self.normalizer(obs))
@@ -43,7 +43,8 @@ def exported_module(agent: TD3BC) -> ExportedPolicy:
     norm.load_state_dict(agent.normalizer.state_dict())
     actor = Actor(agent.obs_dim, agent.config.hidden)
     actor.load_state_dict(agent.actor.state_dict())
-    return ExportedPolicy(norm.cpu(), actor.cpu(), agent.low, agent.high).eval()
+    return ExportedPolicy(norm.cpu(), actor.cpu(), torch.as_tensor(agent.low),
+                          torch.as_tensor(agent.high)).eval()
 
 
 def export_policy(agent: TD3BC, out_dir: str | Path) -> dict[str, Path]:
