@@ -147,15 +147,24 @@ def claim(db: Session, job_id: int, me: str) -> bool:
 
 
 def orphaned_jobs(db: Session) -> list[int]:
-    """Jobs that no living worker is running: queued ones, and running ones whose worker died."""
+    """Jobs that no living worker is running: queued ones, and running ones whose worker died.
+
+    An orphan whose cancel was requested is not re-run: it is marked cancelled here (its worker
+    died before it could honour the request).
+    """
     out = []
     for job in db.scalars(select(TrainingJob).where(
             TrainingJob.status.in_(("queued", "running")))):
         if job.status == "queued":
             out.append(job.id)
-        elif not _pid_alive(job.worker) or job.heartbeat_at is None or (
-                utcnow() - job.heartbeat_at > STALE_AFTER):
+            continue
+        dead = not _pid_alive(job.worker) or job.heartbeat_at is None or (
+            utcnow() - job.heartbeat_at > STALE_AFTER)
+        if dead and job.cancel_requested:
+            job.status, job.finished_at = "cancelled", utcnow()
+        elif dead:
             out.append(job.id)
+    db.commit()
     return out
 
 
