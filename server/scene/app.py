@@ -1,0 +1,128 @@
+"""The participant scene server: a viser server beside the API, in the same process.
+
+viser runs its own thread and event loop on its own port (it cannot be mounted into FastAPI).
+Each connecting client is identified by the invite token in its websocket path (or asked for
+its session code) and gets its own :class:`~server.scene.session.DemoSession`; nothing is put
+in the shared scene, so an unknown visitor sees nothing of a study.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+
+import viser
+
+from server.scene import screens
+from server.scene.identity import token_from_path, websocket_path
+from server.scene.session import DemoSession
+from server.settings import Settings
+
+log = logging.getLogger(__name__)
+
+
+class ScenePortError(RuntimeError):
+    """The scene server could not bind the port it was asked for."""
+
+
+class SceneServer:
+    """Start with :meth:`start`, stop with :meth:`stop` (also a context manager).
+
+    Args:
+        settings: where the database is.
+        host: interface to bind; 127.0.0.1 unless a reverse proxy on another host needs more.
+        port: the port; 0 picks a free one (tests).
+        time_scale: replay speed-up (1.0 for participants; tests play faster).
+    """
+
+    def __init__(self, settings: Settings, *, host: str = "127.0.0.1", port: int = 8080,
+                 time_scale: float = 1.0) -> None:
+        self.settings, self.host, self.port, self.time_scale = settings, host, port, time_scale
+        self.server: viser.ViserServer | None = None
+        self.sessions: dict[int, DemoSession] = {}  # by viser client id (tests inspect them)
+        self._lock = threading.Lock()
+
+    def start(self) -> SceneServer:
+        # Explicit host: viser's default 0.0.0.0 would expose the scene on every interface.
+        server = viser.ViserServer(host=self.host, port=self.port,
+                                   verbose=False)
+        actual = server.get_port()
+        if self.port != 0 and actual != self.port:
+            # viser silently moves to port + 1 when the port is busy; invite links would break.
+            server.stop()
+            raise ScenePortError(f"scene port {self.port} on {self.host} is already in use "
+                                 f"(viser moved to {actual}); free it or pass another "
+                                 f"--scene-port")
+        self.port = actual
+        server.scene.set_up_direction("+z")
+        # Shadows and the HDRI environment map make software-rendered WebGL (and weak laptops)
+        # crawl: the map's pre-filtering alone took ~11 s before the first frame in headless
+        # Chromium. The default lights are enough for boxes and cylinders.
+        server.scene.configure_default_lights(cast_shadow=False)
+        server.scene.configure_environment_map(None)
+        # No share button: viser's share URL goes through an external service.
+        server.gui.configure_theme(show_share_button=False, control_width="large")
+        server.on_client_connect(self._connect)
+        server.on_client_disconnect(self._disconnect)
+        self.server = server
+        log.info("participant scene on http://%s:%d", self.host, actual)
+        return self
+
+    def stop(self) -> None:
+        if self.server is None:
+            return
+        with self._lock:
+            sessions = list(self.sessions.values())
+            self.sessions.clear()
+        for s in sessions:
+            s.close()
+        self.server.stop()
+        self.server = None
+
+    def __enter__(self) -> SceneServer:
+        return self.start() if self.server is None else self
+
+    def __exit__(self, *_: object) -> None:
+        self.stop()
+
+    @property
+    def url(self) -> str:
+        return f"http://{self.host}:{self.port}"
+
+    def session_of(self, participant_id: int) -> list[DemoSession]:
+        """The live sessions of a participant (one per open browser tab)."""
+        with self._lock:
+            return [s for s in self.sessions.values() if s.participant_id == participant_id]
+
+    # -- clients -------------------------------------------------------------------------------
+    def _connect(self, client: viser.ClientHandle) -> None:
+        # A plain (thread-pool) callback: identification queries the database.
+        assert self.server is not None
+        session = DemoSession(client, self.settings.db_url, time_scale=self.time_scale)
+        with self._lock:
+            self.sessions[client.client_id] = session
+        token = token_from_path(websocket_path(self.server, client))
+        try:
+            if token is not None:
+                session.identify(token)
+            else:
+                self._ask_code(session)
+        except Exception:
+            log.exception("scene session of client %d failed to start", client.client_id)
+            screens.message(client, "Something went wrong", "Please reload the page or "
+                            "contact the experimenter.")
+
+    def _ask_code(self, session: DemoSession, error: str | None = None) -> None:
+        def entered(code: str) -> None:
+            if not code:
+                self._ask_code(session, "Please enter your session code.")
+                return
+            session.identify(code)
+
+        screens.session_code(session.client, entered, error)
+
+    def _disconnect(self, client: viser.ClientHandle) -> None:
+        with self._lock:
+            session = self.sessions.pop(client.client_id, None)
+        if session is not None:
+            session.close()

@@ -1,0 +1,152 @@
+"""The screens around the drawing: session code, consent, instructions, questionnaire, messages.
+
+Each is a viser modal of one client (modals cannot be dismissed by the participant; they close
+when the flow moves on). Callbacks receive plain values, never viser events.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import viser
+from viser._gui_handles import GuiModalHandle  # not re-exported by viser 1.1.1
+
+from study.questionnaires import LIKERT, Questionnaire
+
+CONSENT_TEXT = """\
+**How should a robot move around people?** In this study you show a robot how it should drive
+past a person, by drawing its path and speed on the floor of a corridor and of a room.
+
+- It takes about 20-30 minutes. You will draw a few paths for each of 8 situations and answer
+  three short questions at the end.
+- We store your drawings and answers under a pseudonymous participant code, never your name.
+  They are used to train a robot navigation policy and for scientific publications.
+- Taking part is voluntary. You can stop at any time and ask the experimenter to delete all
+  your data (withdrawal), without giving a reason.
+
+Do you agree to take part?"""
+
+INSTRUCTIONS_TEXT = """\
+You will see a **robot** (dark disc, white mark at its front), a **person** (coloured figure,
+the arrow and nose show where they look) and a **green cone**, the robot's goal.
+
+1. **Drag on the floor** from the robot to the goal to draw the path the robot should take.
+   You can draw in several strokes; *Undo last stroke* removes the last one. A click on the
+   floor adds a single waypoint.
+2. **Speed**: press keys **1**-**4** while drawing (1 = 0.10 m/s, slow ... 4 = 0.25 m/s,
+   fast) or set the slider between strokes. The path is coloured by speed: blue slow, red
+   fast.
+3. Press **Watch replay** to see the robot drive your path, then **Keep** it or **Redo** it.
+
+Change the camera with *Overview*, *Top-down* and *Human's eye view*, or drag outside the floor
+to turn it."""
+
+
+def panel_note(client: viser.ClientHandle, text: str) -> viser.GuiMarkdownHandle:
+    """A line in the side panel; with an empty panel viser shows its own settings there."""
+    return client.gui.add_markdown(text)
+
+
+def message(client: viser.ClientHandle, title: str, text: str) -> GuiModalHandle:
+    """A modal with only a text (invalid link, thank-you, declined consent); the panel is
+    cleared, so nothing else remains on the screen."""
+    client.gui.reset()
+    panel_note(client, f"**{title}**")
+    modal = client.gui.add_modal(title)
+    with modal:
+        client.gui.add_markdown(text)
+    return modal
+
+
+def session_code(client: viser.ClientHandle, on_code: Callable[[str], None],
+                 error: str | None = None) -> GuiModalHandle:
+    """Ask for the session code (the invite token) when the link did not carry it."""
+    modal = client.gui.add_modal("Session code")
+    with modal:
+        client.gui.add_markdown(
+            (f"**{error}**\n\n" if error else "")
+            + "Enter the session code from your invitation to continue.")
+        code = client.gui.add_text("Session code", initial_value="")
+        go = client.gui.add_button("Continue")
+
+    @go.on_click
+    def _(_: viser.GuiEvent) -> None:
+        modal.close()
+        on_code(code.value.strip())
+
+    return modal
+
+
+def consent(client: viser.ClientHandle, on_agree: Callable[[], None],
+            on_decline: Callable[[], None]) -> GuiModalHandle:
+    modal = client.gui.add_modal("Consent")
+    with modal:
+        client.gui.add_markdown(CONSENT_TEXT)
+        agree = client.gui.add_button("I agree", color="green")
+        decline = client.gui.add_button("I do not agree", color="gray")
+
+    @agree.on_click
+    def _(_: viser.GuiEvent) -> None:
+        modal.close()
+        on_agree()
+
+    @decline.on_click
+    def _(_: viser.GuiEvent) -> None:
+        modal.close()
+        on_decline()
+
+    return modal
+
+
+def instructions(client: viser.ClientHandle, on_start: Callable[[], None]) -> GuiModalHandle:
+    modal = client.gui.add_modal("How it works")
+    with modal:
+        client.gui.add_markdown(INSTRUCTIONS_TEXT)
+        start = client.gui.add_button("Start")
+
+    @start.on_click
+    def _(_: viser.GuiEvent) -> None:
+        modal.close()
+        on_start()
+
+    return modal
+
+
+def questionnaire(client: viser.ClientHandle, q: Questionnaire,
+                  on_submit: Callable[[dict[str, int]], str | None]) -> GuiModalHandle:
+    """Likert items as button groups 1-5; ``on_submit`` returns an error text or None."""
+    modal = client.gui.add_modal(q.title)
+    answers: dict[str, int] = {}
+    with modal:
+        anchors = ", ".join(f"{i} = {a}" for i, a in zip(LIKERT, q.items[0].anchors,
+                                                          strict=True))
+        client.gui.add_markdown(f"How much do you agree? ({anchors})")
+        shown: dict[str, viser.GuiMarkdownHandle] = {}
+        for n, item in enumerate(q.items, start=1):
+            client.gui.add_markdown(f"**{n}. {item.text}**")
+            group = client.gui.add_button_group(f"Q{n}", [str(v) for v in LIKERT])
+            shown[item.id] = client.gui.add_markdown("*not answered yet*")
+
+            def pick(event: viser.GuiEvent, item_id: str = item.id) -> None:
+                score = int(event.target.value)
+                answers[item_id] = score
+                anchor = q.item(item_id).anchors[score - 1]
+                shown[item_id].content = f"Your answer: **{score}** ({anchor})"
+                submit.disabled = len(answers) < len(q.items)
+
+            group.on_click(pick)
+        status = client.gui.add_markdown("")
+        submit = client.gui.add_button("Submit answers", disabled=True)
+
+    @submit.on_click
+    def _(_: viser.GuiEvent) -> None:
+        submit.disabled = True
+        error = on_submit(dict(answers))
+        if error is None:
+            if not modal.closed:  # the thank-you screen may have cleared it already
+                modal.close()
+        else:
+            status.content = f"**Not saved:** {error}"
+            submit.disabled = False
+
+    return modal

@@ -1,0 +1,121 @@
+"""The layout as per-client scene nodes: floor, walls, furniture, the human, the robot, the goal.
+
+Everything is added to ``client.scene`` (not the shared scene), so a visitor with an unknown
+token sees no layout at all and each participant sees only their own scenario.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import trimesh
+import viser
+
+from server.scene.geometry import hex_rgb, yaw_wxyz
+from sim.layout import Layout, Scenario
+from sim.robot import ROBOT_RADIUS
+
+ROBOT_HEIGHT = 0.109  # m, the Turtlebot's collision cylinder
+FLOOR_THICKNESS = 0.02  # m; the floor's top face is z = 0
+GOAL_COLOR = (40, 180, 60)
+WALL_COLOR = (150, 150, 160)
+FURNITURE_COLOR = (150, 110, 70)
+
+
+@dataclass
+class World:
+    """Handles of one client's layout scene."""
+
+    layout: Layout
+    scenario: Scenario
+    floor: viser.BoxHandle
+    robot: viser.FrameHandle
+    nodes: list = field(default_factory=list)
+
+    def reset_robot(self) -> None:
+        """Put the robot back on its start pose."""
+        x, y, yaw = self.scenario.robot_start
+        self.robot.position = (x, y, 0.0)
+        self.robot.wxyz = yaw_wxyz(yaw)
+
+    def remove(self) -> None:
+        for node in reversed(self.nodes):
+            node.remove()
+        self.nodes.clear()
+
+
+def _cone(radius: float, height: float) -> trimesh.Trimesh:
+    # viser has no add_cone; trimesh's cone has its base at z = 0 and its tip at +z.
+    return trimesh.creation.cone(radius=radius, height=height, sections=24)
+
+
+def build_world(client: viser.ClientHandle, layout: Layout, scenario: Scenario,
+                root: str = "/world") -> World:
+    """Add the layout and the scenario's human, robot and goal to ``client``'s scene."""
+    s = client.scene
+    nodes: list = []
+    x0, y0, x1, y1 = layout.bounds
+    # The scene server turns the environment map off (too slow for software WebGL); without
+    # it, faces away from the default lights would be black.
+    nodes.append(s.add_light_ambient(f"{root}/ambient", intensity=1.0))
+    # A thin box, not a grid: only meshes receive the pointer events drawing relies on.
+    floor = s.add_box(f"{root}/floor", color=(232, 232, 226),
+                      dimensions=(x1 - x0, y1 - y0, FLOOR_THICKNESS),
+                      position=((x0 + x1) / 2, (y0 + y1) / 2, -FLOOR_THICKNESS / 2),
+                      cast_shadow=False)
+    nodes.append(floor)
+    nodes.append(s.add_grid(f"{root}/grid", width=x1 - x0, height=y1 - y0, cell_size=0.5,
+                            section_size=1.0, position=((x0 + x1) / 2, (y0 + y1) / 2, 0.001),
+                            shadow_opacity=0.0))
+    for i in range(layout.n_obstacles):
+        cx, cy = layout.box_center[i]
+        sx, sy = 2 * layout.box_half[i]
+        height = float(layout.box_height[i])
+        color = WALL_COLOR if layout.obstacle_kinds[i] == "wall" else FURNITURE_COLOR
+        nodes.append(s.add_box(f"{root}/obstacles/{layout.obstacle_names[i]}", color=color,
+                               dimensions=(sx, sy, height), position=(cx, cy, height / 2),
+                               wxyz=yaw_wxyz(float(layout.box_yaw[i]))))
+
+    # The human: body, head and nose in the scenario's colour, plus a floor arrow, so the
+    # facing direction is obvious from any camera preset.
+    hx, hy, hyaw = scenario.human
+    rgb = hex_rgb(scenario.color)
+    human = s.add_frame(f"{root}/human", show_axes=False, position=(hx, hy, 0.0),
+                        wxyz=yaw_wxyz(hyaw))
+    nodes.append(human)
+    nodes.append(s.add_cylinder(f"{root}/human/body", radius=0.2, height=1.35, color=rgb,
+                                position=(0.0, 0.0, 0.675)))
+    nodes.append(s.add_icosphere(f"{root}/human/head", radius=0.12, color=(240, 205, 170),
+                                 position=(0.0, 0.0, 1.5)))
+    nodes.append(s.add_box(f"{root}/human/nose", color=rgb, dimensions=(0.12, 0.05, 0.05),
+                           position=(0.15, 0.0, 1.5)))
+    nose_cone = _cone(0.12, 0.35)
+    nodes.append(s.add_mesh_simple(
+        f"{root}/human/arrow", nose_cone.vertices, nose_cone.faces, color=rgb,
+        position=(0.3, 0.0, 0.03), wxyz=(math.cos(math.pi / 4), 0.0, math.sin(math.pi / 4),
+                                         0.0)))  # tip along +x: the way the human faces
+
+    # The robot: a dark disc with a white front marker; the frame is what replays move.
+    rx, ry, ryaw = scenario.robot_start
+    robot = s.add_frame(f"{root}/robot", show_axes=False, position=(rx, ry, 0.0),
+                        wxyz=yaw_wxyz(ryaw))
+    nodes.append(robot)
+    nodes.append(s.add_cylinder(f"{root}/robot/base", radius=ROBOT_RADIUS, height=ROBOT_HEIGHT,
+                                color=(60, 60, 70), position=(0.0, 0.0, ROBOT_HEIGHT / 2)))
+    nodes.append(s.add_box(f"{root}/robot/front", color=(250, 250, 250),
+                           dimensions=(0.07, 0.12, 0.02),
+                           position=(ROBOT_RADIUS - 0.05, 0.0, ROBOT_HEIGHT + 0.01)))
+
+    gx, gy = scenario.goal
+    goal = _cone(0.15, 0.4)
+    nodes.append(s.add_mesh_simple(f"{root}/goal", goal.vertices, goal.faces, color=GOAL_COLOR,
+                                   position=(gx, gy, 0.0), cast_shadow=False))
+    world = World(layout, scenario, floor, robot, nodes)
+    return world
+
+
+def stroke_inside(layout: Layout, xy: np.ndarray) -> bool:
+    """Whether a drawn floor point lies on the layout's floor."""
+    return bool(layout.contains(np.asarray(xy, np.float64)))

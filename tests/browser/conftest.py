@@ -1,0 +1,175 @@
+"""Browser tests of the participant scene: real viser + real Chromium (Playwright), real DB.
+
+The scene server runs in this process (the same :class:`server.scene.SceneServer` that
+``navstudy serve`` starts), on a free port, with its own data dir; the test can therefore read
+each client's camera to turn floor coordinates into mouse positions. Replays run 4x faster than
+real time (``time_scale``) so the suite stays short; participants see real speed.
+
+Software WebGL on 2 cores is slow: a page is ready after ~3 s. Waits are explicit (canvas,
+"Connected", a button of this client, then 1.5 s for the camera to settle).
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from server.api.routes import invite_url
+from server.db import session_scope
+from server.migrate import upgrade
+from server.scene import SceneServer
+from server.scene.session import DemoSession
+from server.services import core
+from server.settings import Settings
+
+CHROMIUM = Path("/usr/bin/chromium")
+FLAGS = ["--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader", "--disable-quic",
+         "--no-first-run", "--disable-background-networking", "--disable-component-update",
+         "--disable-sync"]
+VIEWPORT = {"width": 1024, "height": 640}
+ARTIFACTS = Path(__file__).parent / "artifacts"
+TIME_SCALE = 4.0
+
+_names = itertools.count(1)
+
+
+def wait_for(predicate: Callable[[], object], timeout: float = 20.0, what: str = "") -> object:
+    """Poll until ``predicate()`` is truthy; fail naming ``what`` after ``timeout`` s."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(0.1)
+    raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what}")
+
+
+@dataclass
+class Env:
+    """A scene server with its settings and data dir."""
+
+    settings: Settings
+    scene: SceneServer
+
+    def participant(self, *, consent: bool = False, demos_per_pair: int = 3
+                    ) -> tuple[int, int, str]:
+        """A new study with one participant: (study id, participant id, invite URL)."""
+        with session_scope(self.settings.db_url) as db:
+            study = core.create_study(db, name=f"browser study {next(_names)}",
+                                      demos_per_pair=demos_per_pair, actor="test")
+            p, token = core.create_participant(db, study_id=study.id, actor="test")
+            if consent:
+                core.record_consent(db, participant=p)
+            return study.id, p.id, invite_url(self.settings, token)
+
+    def session(self, participant_id: int, state: str | None = None) -> DemoSession:
+        """The live scene session of a participant (waits until it is in ``state``)."""
+        def find() -> DemoSession | None:
+            for s in self.scene.session_of(participant_id):
+                if state is None or s.state == state:
+                    return s
+            return None
+        return wait_for(find, what=f"a session of participant {participant_id} in {state}")
+
+
+@pytest.fixture(scope="session")
+def browser() -> Iterator[object]:
+    if not CHROMIUM.exists():
+        pytest.skip(f"{CHROMIUM} is missing (apt-get install chromium)")
+    sync_api = pytest.importorskip("playwright.sync_api",
+                                   reason="playwright is not installed (pip install playwright)")
+    with sync_api.sync_playwright() as pw:
+        # launch() (not a persistent context) starts from a fresh temporary user-data dir,
+        # and each test gets its own context, so nothing is shared between tests.
+        b = pw.chromium.launch(executable_path=str(CHROMIUM), headless=True, args=FLAGS)
+        yield b
+        b.close()
+
+
+@pytest.fixture(scope="session")
+def env(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Env]:
+    data_dir = tmp_path_factory.mktemp("scene") / "data"
+    data_dir.mkdir()
+    mp = pytest.MonkeyPatch()
+    mp.setenv("NAVSTUDY_DATA_DIR", str(data_dir))
+    settings = Settings(data_dir=data_dir, database_url=None, redis_url=None)
+    upgrade(settings.db_url)
+    scene = SceneServer(settings, port=0, time_scale=TIME_SCALE).start()
+    settings = settings.model_copy(update={"scene_url": scene.url})
+    yield Env(settings, scene)
+    scene.stop()
+    mp.undo()
+
+
+@pytest.fixture
+def context(browser):
+    ctx = browser.new_context(viewport=VIEWPORT)
+    yield ctx
+    ctx.close()
+
+
+def open_scene(page, url: str, button: str | None = None, text: str | None = None) -> None:
+    """Load the scene and wait until it is usable (canvas, Connected, our GUI, camera)."""
+    page.goto(url)
+    try:
+        page.wait_for_selector("canvas", timeout=30_000)
+        page.get_by_text("Connected").first.wait_for(timeout=30_000)
+    except Exception:
+        shot(page, "failed_open")
+        raise
+    if button is not None:
+        page.get_by_role("button", name=button).first.wait_for(timeout=30_000)
+    if text is not None:
+        page.get_by_text(text).first.wait_for(timeout=30_000)
+    time.sleep(1.5)
+
+
+def shot(page, name: str) -> Path:
+    ARTIFACTS.mkdir(exist_ok=True)
+    path = ARTIFACTS / f"{name}.png"
+    page.screenshot(path=str(path))
+    return path
+
+
+def project(session: DemoSession, xyz: tuple[float, float, float]) -> tuple[float, float]:
+    """Pixel position of a world point in the session's camera (OpenCV convention)."""
+    import viser.transforms as tf
+
+    cam = session.client.camera
+    R = tf.SO3(np.asarray(cam.wxyz)).as_matrix()
+    pc = R.T @ (np.asarray(xyz, np.float64) - np.asarray(cam.position))
+    assert pc[2] > 0, f"{xyz} is behind the camera"
+    w, h = VIEWPORT["width"], VIEWPORT["height"]
+    f = (h / 2) / np.tan(cam.fov / 2)
+    return float(w / 2 + f * pc[0] / pc[2]), float(h / 2 + f * pc[1] / pc[2])
+
+
+def drag(page, session: DemoSession, waypoints: list[tuple[float, float]],
+         keys: dict[int, str] | None = None, step: float = 0.3) -> None:
+    """Drag the mouse over the floor through ``waypoints`` (metres), pressing ``keys[i]``
+    once the pointer reaches waypoint ``i``. Pointer moves are ~``step`` m apart, slowly enough
+    for viser's ~20 Hz drag updates."""
+    keys = keys or {}
+    page.mouse.move(*project(session, (*waypoints[0], 0.0)))
+    page.mouse.down()
+    if 0 in keys:
+        page.keyboard.press(keys[0])
+    for i, (a, b) in enumerate(itertools.pairwise(waypoints), start=1):
+        n = max(1, int(np.hypot(b[0] - a[0], b[1] - a[1]) / step))
+        for k in range(1, n + 1):
+            x = a[0] + (b[0] - a[0]) * k / n
+            y = a[1] + (b[1] - a[1]) * k / n
+            page.mouse.move(*project(session, (x, y, 0.0)))
+            time.sleep(0.08)
+        if i in keys:
+            time.sleep(0.1)  # let the last update arrive before the speed changes
+            page.keyboard.press(keys[i])
+    time.sleep(0.1)
+    page.mouse.up()
+    time.sleep(0.3)
