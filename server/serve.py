@@ -9,6 +9,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+import threading
 
 import uvicorn
 
@@ -18,20 +19,47 @@ from server.scene import ScenePortError, SceneServer
 from server.settings import get_settings
 
 
-def start_workers(n: int, env: dict[str, str] | None = None) -> list[subprocess.Popen]:
-    """``n`` real ``navstudy worker`` processes sharing this process's settings."""
-    return [subprocess.Popen([sys.executable, "-m", "server.cli", "worker"],
-                             env={**os.environ, **(env or {})}) for _ in range(n)]
+class WorkerPool:
+    """``n`` real ``navstudy worker`` processes, restarted when one dies.
 
+    A worker that crashes or is killed (say by the out-of-memory killer) is reaped and replaced
+    within a few seconds; the replacement re-enqueues the job it was running, which resumes from
+    its last checkpoint.
+    """
 
-def stop_workers(procs: list[subprocess.Popen]) -> None:
-    for p in procs:
-        p.terminate()
-    for p in procs:
-        try:
-            p.wait(timeout=15)
-        except subprocess.TimeoutExpired:
-            p.kill()
+    def __init__(self, n: int, env: dict[str, str] | None = None, check_every: float = 2.0):
+        self.n, self.env, self.check_every = n, {**os.environ, **(env or {})}, check_every
+        self.procs: list[subprocess.Popen] = []
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._supervise, name="workers", daemon=True)
+
+    def _spawn(self) -> subprocess.Popen:
+        return subprocess.Popen([sys.executable, "-m", "server.cli", "worker"], env=self.env)
+
+    def start(self) -> WorkerPool:
+        self.procs = [self._spawn() for _ in range(self.n)]
+        if self.n:
+            self._thread.start()
+        return self
+
+    def _supervise(self) -> None:
+        while not self._stop.wait(self.check_every):
+            for i, p in enumerate(self.procs):
+                if p.poll() is not None and not self._stop.is_set():  # poll() reaps it
+                    print(f"navstudy serve: worker {p.pid} exited ({p.returncode}); "
+                          "starting a new one", file=sys.stderr, flush=True)
+                    self.procs[i] = self._spawn()
+
+    def stop(self) -> None:
+        self._stop.set()
+        for p in self.procs:
+            p.terminate()
+        for p in self.procs:
+            try:
+                p.wait(timeout=15)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
 
 
 def serve(*, host: str, port: int, scene_port: int, workers: int, demo: bool,
@@ -62,12 +90,12 @@ def serve(*, host: str, port: int, scene_port: int, workers: int, demo: bool,
         print(f"navstudy API on http://{host}:{port} (docs: /docs), {workers} worker(s); "
               f"participant scene on {scene.url} (invite links: {settings.scene_url})",
               flush=True)
-        procs = start_workers(workers)
+        pool = WorkerPool(workers).start()
         try:
             uvicorn.run(create_app(settings, migrate=False), host=host, port=port,
                         log_level="warning")
         finally:
-            stop_workers(procs)
+            pool.stop()
     finally:
         scene.stop()
     return 0

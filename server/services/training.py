@@ -4,7 +4,8 @@ The job row is the single source of truth for status, progress and metrics; the 
 says "run job N". :func:`run_job` claims the job atomically (so a duplicate enqueue or a second
 worker is harmless), trains with the trainer API, writes progress and metrics every epoch,
 honours cancel, and stores the policy. A killed worker leaves the job ``running`` with a stale
-heartbeat; :func:`recover_jobs` re-enqueues it and training resumes from its last checkpoint.
+heartbeat (or a dead pid); :func:`server.queue.recover` re-enqueues it and training resumes from
+its last checkpoint.
 """
 
 from __future__ import annotations
@@ -124,7 +125,11 @@ def _pid_alive(worker: str | None) -> bool:
         return False
     except PermissionError:
         return True
-    return True
+    try:  # a killed child its parent has not reaped yet is a zombie: dead for our purposes
+        with open(f"/proc/{int(pid)}/stat") as f:
+            return f.read().rpartition(")")[2].split()[0] != "Z"
+    except OSError:
+        return True
 
 
 def claim(db: Session, job_id: int, me: str) -> bool:
