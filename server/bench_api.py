@@ -47,8 +47,16 @@ def _wait_up(url: str, proc: subprocess.Popen, timeout: float = 60.0) -> None:
     raise RuntimeError(f"the API server did not answer within {timeout:.0f} s")
 
 
-def bench_api(participants: int = 24, strokes: int = 10) -> dict:
-    """Run the load and return the figures (latencies in milliseconds)."""
+def bench_api(participants: int = 24, strokes: int = 10, think_s: float = 1.0,
+              seed: int = 0) -> dict:
+    """Run the load and return the figures (latencies in milliseconds).
+
+    Args:
+        think_s: mean pause between one participant's submissions (exponential, seeded). A
+            person needs many seconds to draw a stroke; (decision) 1 s is a stress load that
+            still lets requests interleave as a study would. 0 = back-to-back (closed loop),
+            which measures the server's throughput limit instead.
+    """
     pool = [s for layout in ("corridor", "room") for p in PERSONAS
             for s in persona_strokes(p, layout)]
     with tempfile.TemporaryDirectory(prefix="navstudy-bench-") as tmp:
@@ -74,9 +82,12 @@ def bench_api(participants: int = 24, strokes: int = 10) -> dict:
             def participant(k: int, pid: int, token: str) -> None:
                 headers = {"Authorization": f"Bearer {token}"}
                 mine = []
+                pauses = np.random.default_rng([seed, k]).exponential(think_s, strokes) \
+                    if think_s > 0 else np.zeros(strokes)
                 with httpx.Client(base_url=url, headers=headers, timeout=60.0) as client:
                     start.wait()
                     for j in range(strokes):
+                        time.sleep(pauses[j])
                         body = pool[(k * strokes + j) % len(pool)].model_dump_json()
                         t0 = time.perf_counter()
                         r = client.post(f"/api/v1/participants/{pid}/demonstrations",
@@ -105,6 +116,7 @@ def bench_api(participants: int = 24, strokes: int = 10) -> dict:
     errors = sum(1 for r in results if r[2] != 201)
     pct = lambda a, q: round(float(np.percentile(a, q)), 2)  # noqa: E731
     return {"benchmark": "api", "participants": participants, "strokes_each": strokes,
+            "think_s": think_s,
             "requests": len(results), "errors": errors, "wall_s": round(wall, 2),
             "requests_per_s": round(len(results) / wall, 1),
             "latency_ms": {"p50": pct(total, 50), "p99": pct(total, 99)},

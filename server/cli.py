@@ -340,7 +340,7 @@ def _serve(args: argparse.Namespace) -> int:
 def _bench_api(args: argparse.Namespace) -> int:
     from server.bench_api import bench_api
 
-    r = bench_api(participants=args.participants, strokes=args.strokes)
+    r = bench_api(participants=args.participants, strokes=args.strokes, think_s=args.think)
     if args.json:
         print(json.dumps(r, indent=2))
         return 0
@@ -451,6 +451,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true")
     p.add_argument("--participants", type=_positive_int, default=24)
     p.add_argument("--strokes", type=_positive_int, default=10)
+    p.add_argument("--think", type=float, default=1.0,
+                   help="mean seconds between a participant's strokes (0: back to back)")
     p.set_defaults(func=_bench_api)
     return parser
 

@@ -7,6 +7,7 @@ services and database; it is stopped when the API stops.
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 import sys
 import threading
@@ -17,6 +18,20 @@ from server.app import create_app
 from server.migrate import upgrade
 from server.scene import ScenePortError, SceneServer
 from server.settings import get_settings
+
+
+def _die_with_parent() -> None:
+    """In the child, before exec: get SIGKILL when serve dies, however it dies (Linux).
+
+    An embedded worker must not outlive its serve process (it would hold a job and a core
+    forever); its job is not lost, the next worker resumes it from the checkpoint.
+    """
+    try:
+        import ctypes
+
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass  # not Linux: workers are still stopped by serve's normal shutdown
 
 
 class WorkerPool:
@@ -34,7 +49,8 @@ class WorkerPool:
         self._thread = threading.Thread(target=self._supervise, name="workers", daemon=True)
 
     def _spawn(self) -> subprocess.Popen:
-        return subprocess.Popen([sys.executable, "-m", "server.cli", "worker"], env=self.env)
+        return subprocess.Popen([sys.executable, "-m", "server.cli", "worker"], env=self.env,
+                                preexec_fn=_die_with_parent)
 
     def start(self) -> WorkerPool:
         self.procs = [self._spawn() for _ in range(self.n)]

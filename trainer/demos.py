@@ -59,6 +59,9 @@ class DemoRejected(ValueError):
         self.code = code
         self.reason = reason
 
+    def __reduce__(self) -> tuple:  # picklable across processes (the server's process pool)
+        return (DemoRejected, (self.code, self.reason))
+
 
 @dataclass(frozen=True)
 class DemoSummary:
