@@ -352,6 +352,21 @@ def _bench_api(args: argparse.Namespace) -> int:
     return 0
 
 
+def _bench_train(args: argparse.Namespace) -> int:
+    from trainer.bench_train import bench_train
+
+    r = bench_train(steps=args.steps)
+    if args.json:
+        print(json.dumps(r, indent=2))
+        return 0
+    for row in r["rows"]:
+        print(f"E={row['agents']} {row['precision']}: ours {row['ours_updates_per_s']} "
+              f"updates/s, SB3 {row['sb3_updates_per_s']} (x{row['ratio']}), "
+              f"{row['peak_fraction']:.0%} of {row['peak_gflops']} GFLOP/s")
+    print(f"whole study (48 x 800k updates): {r['study_estimate_hours']} h; {r['note']}")
+    return 0
+
+
 def _positive_int(text: str) -> int:
     value = int(text)
     if value < 1:
@@ -454,6 +469,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--think", type=float, default=1.0,
                    help="mean seconds between a participant's strokes (0: back to back)")
     p.set_defaults(func=_bench_api)
+    p = bsub.add_parser("train", help="our TD3+BC update vs Stable-Baselines3 TD3's, one run")
+    p.add_argument("--json", action="store_true")
+    p.add_argument("--steps", type=_positive_int, default=300, help="timed updates of each")
+    p.set_defaults(func=_bench_train)
     return parser
 
 
