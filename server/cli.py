@@ -120,29 +120,35 @@ def _personas(args: argparse.Namespace) -> int:
     return 0
 
 
-def _demoset(args: argparse.Namespace) -> int:
+def _process_dir(path: str, layout: str, out: object) -> list:
+    """Process every stroke file of ``layout`` in a directory; rejected ones are listed on
+    ``out`` and skipped."""
     from pathlib import Path
 
     from trainer.demos import DemoRejected, process_stroke
-    from trainer.demoset import DemoSet
     from trainer.stroke import load_stroke
 
-    files = sorted(Path(args.strokes).glob("*.json"))
+    files = sorted(Path(path).glob("*.json"))
     if not files:
-        raise CLIError(f"no stroke files (*.json) in {args.strokes}")
-    demos, rejected = [], []
+        raise CLIError(f"no stroke files (*.json) in {path}")
+    demos = []
     for f in files:
         stroke = _load_stroke(str(f), load_stroke)
-        if stroke.layout != args.layout:
+        if stroke.layout != layout:
             continue
         try:
             demos.append(process_stroke(stroke))
         except DemoRejected as rej:
-            rejected.append((f.name, rej.reason))
-    for name, reason in rejected:
-        print(f"skipped {name}: {reason}")
+            print(f"skipped {f.name}: {rej.reason}", file=out)
     if not demos:
-        raise CLIError(f"no accepted {args.layout} strokes in {args.strokes}")
+        raise CLIError(f"no accepted {layout} strokes in {path}")
+    return demos
+
+
+def _demoset(args: argparse.Namespace) -> int:
+    from trainer.demoset import DemoSet
+
+    demos = _process_dir(args.strokes, args.layout, sys.stdout)
     path = DemoSet.from_demos(demos, participant=args.participant).save(args.out)
     n = sum(d.transitions.size for d in demos)
     print(f"wrote {path}: {len(demos)} demonstrations, {n} transitions")
@@ -153,9 +159,7 @@ def _collect_demos(path: str, layout: str, participant: str = "") -> object:
     """A demo set from a .npz file, or from a directory of stroke files processed now."""
     from pathlib import Path
 
-    from trainer.demos import DemoRejected, process_stroke
     from trainer.demoset import DemoSet, DemoSetError, load_demoset
-    from trainer.stroke import load_stroke
 
     p = Path(path)
     if p.is_file():
@@ -168,17 +172,8 @@ def _collect_demos(path: str, layout: str, participant: str = "") -> object:
         return ds
     if not p.is_dir():
         raise CLIError(f"--demos {path}: no such file or directory")
-    demos = []
-    for f in sorted(p.glob("*.json")):
-        stroke = _load_stroke(str(f), load_stroke)
-        if stroke.layout != layout:
-            continue
-        try:
-            demos.append(process_stroke(stroke))
-        except DemoRejected as rej:
-            print(f"skipped {f.name}: {rej.reason}", file=sys.stderr)
-    if not demos:
-        raise CLIError(f"no accepted {layout} strokes in {path}")
+    # progress and skips go to stderr here: stdout is the training's result line
+    demos = _process_dir(path, layout, sys.stderr)
     return DemoSet.from_demos(demos, participant=participant)
 
 
