@@ -28,10 +28,11 @@ class _Store:
                 self.not_done[idx])
 
     def state_dict(self) -> dict:
+        # clones: a slice would make torch.save write the whole underlying storage (all
+        # capacity rows, or every agent's rows where buffers share one stacked tensor)
         n = self.size
-        return {"obs": self.obs[:n].cpu(), "next_obs": self.next_obs[:n].cpu(),
-                "action": self.action[:n].cpu(), "reward": self.reward[:n].cpu(),
-                "not_done": self.not_done[:n].cpu(), "size": n}
+        return {k: getattr(self, k)[:n].cpu().clone()
+                for k in ("obs", "next_obs", "action", "reward", "not_done")} | {"size": n}
 
     def load_state_dict(self, state: dict) -> None:
         n = self.size = int(state["size"])

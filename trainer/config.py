@@ -64,6 +64,12 @@ class TrainConfig:
     seed: int = 0  # seeds python, numpy and torch
     device: str = "cpu"  # torch device ("cuda" where one exists)
     threads: int = 0  # torch intra-op threads; 0 = torch's default
+    # learner: "fast" (trainer.stacked: stacked agents, hand-written gradients) or "reference"
+    # (trainer.td3bc: autograd); the same algorithm, checkpoints interchangeable
+    engine: str = "fast"
+    # matmul precision of the fast learner: "fp32", or "bf16" (matmuls in bfloat16, fp32
+    # master weights, optimiser and losses); the reference learner is fp32 only
+    precision: str = "fp32"
 
     def __post_init__(self) -> None:
         positive = ("actor_lr", "critic_lr", "batch_demo", "batch_exp", "buffer_size",
@@ -79,6 +85,12 @@ class TrainConfig:
         if self.prefill_steps < self.batch_exp:
             raise ValueError(f"prefill_steps ({self.prefill_steps}) must be at least batch_exp "
                              f"({self.batch_exp})")
+        if self.engine not in ("fast", "reference"):
+            raise ValueError(f"engine must be 'fast' or 'reference', got {self.engine!r}")
+        if self.precision not in ("fp32", "bf16"):
+            raise ValueError(f"precision must be 'fp32' or 'bf16', got {self.precision!r}")
+        if self.engine == "reference" and self.precision != "fp32":
+            raise ValueError("the reference engine runs in fp32 only; use engine=fast for bf16")
         if self.steps_per_epoch % self.num_envs:
             raise ValueError(f"steps_per_epoch ({self.steps_per_epoch}) must be a multiple of "
                              f"num_envs ({self.num_envs})")
@@ -114,7 +126,7 @@ class TrainConfig:
 
     def resume_compatible(self, other: TrainConfig) -> list[str]:
         """Fields that differ from ``other`` and would make a resumed run a different run."""
-        free = {"epochs", "checkpoint_every", "threads", "device"}
+        free = {"epochs", "checkpoint_every", "threads", "device", "engine"}
         return [f.name for f in fields(self)
                 if f.name not in free and getattr(self, f.name) != getattr(other, f.name)]
 

@@ -15,6 +15,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from trainer.stacked import StackedTD3BC
 from trainer.td3bc import TD3BC, Actor, Normalizer
 
 TORCHSCRIPT = "policy.ts"
@@ -37,17 +38,19 @@ class ExportedPolicy(nn.Module):
         return self.low + (u + 1.0) * 0.5 * (self.high - self.low)
 
 
-def exported_module(agent: TD3BC) -> ExportedPolicy:
-    """A CPU copy of the agent's deterministic policy, in eval mode."""
+def exported_module(agent: TD3BC | StackedTD3BC) -> ExportedPolicy:
+    """A CPU copy of the agent's deterministic policy, in eval mode (either learner: both
+    write the same ``state_dict``)."""
+    state = agent.state_dict()
     norm = Normalizer(agent.obs_dim)
-    norm.load_state_dict(agent.normalizer.state_dict())
+    norm.load_state_dict({k: v.cpu() for k, v in state["normalizer"].items()})
     actor = Actor(agent.obs_dim, agent.config.hidden)
-    actor.load_state_dict(agent.actor.state_dict())
+    actor.load_state_dict({k: v.cpu() for k, v in state["actor"].items()})
     return ExportedPolicy(norm.cpu(), actor.cpu(), torch.as_tensor(agent.low),
                           torch.as_tensor(agent.high)).eval()
 
 
-def export_policy(agent: TD3BC, out_dir: str | Path) -> dict[str, Path]:
+def export_policy(agent: TD3BC | StackedTD3BC, out_dir: str | Path) -> dict[str, Path]:
     """Write ``policy.ts`` (TorchScript) and ``policy.onnx``; returns their paths."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -30,6 +30,7 @@ from trainer.buffers import DemoBuffer, ReplayBuffer, merged_batch
 from trainer.config import TrainConfig
 from trainer.demoset import DemoSet
 from trainer.rollout import rollout
+from trainer.stacked import StackedTD3BC
 from trainer.td3bc import TD3BC
 
 CHECKPOINT = "checkpoint.pt"
@@ -70,9 +71,16 @@ ProgressCallback = Callable[[EpochMetrics], bool | None]
 @dataclass(frozen=True)
 class TrainResult:
     status: str  # "finished" or "cancelled"
-    agent: TD3BC
+    agent: TD3BC | StackedTD3BC
     metrics: list[EpochMetrics]
     out_dir: Path | None
+
+
+def make_agent(obs_dim: int, config: TrainConfig) -> TD3BC | StackedTD3BC:
+    """The learner ``config.engine`` names: the fast stacked one (E = 1) or the reference."""
+    if config.engine == "reference":
+        return TD3BC(obs_dim, config)
+    return StackedTD3BC(obs_dim, config, agents=1, seeds=[config.seed])
 
 
 def seed_everything(seed: int) -> None:
@@ -82,11 +90,21 @@ def seed_everything(seed: int) -> None:
     torch.manual_seed(seed)
 
 
+def buffer_rows(config: TrainConfig) -> int:
+    """Experience rows a run needs: never more than it can fill (the fast preset needs far
+    fewer than 1e6); a resumed run with more epochs grows the buffer
+    (ReplayBuffer.load_state_dict)."""
+    return min(config.buffer_size, config.prefill_steps + config.epochs * config.steps_per_epoch)
+
+
 class Trainer:
     """Trains one policy for one participant and layout from a demo set."""
 
     def __init__(self, config: TrainConfig, demos: DemoSet, out_dir: str | Path | None = None,
-                 callback: ProgressCallback | None = None) -> None:
+                 callback: ProgressCallback | None = None, agent=None,
+                 buffers: tuple[DemoBuffer, ReplayBuffer] | None = None) -> None:
+        """``agent`` and ``buffers`` are given by :class:`trainer.many.ManyTrainer`, which
+        trains several agents with one stacked learner; alone, the trainer makes its own."""
         self.config = config
         self.demos = demos
         self.out_dir = Path(out_dir) if out_dir is not None else None
@@ -102,13 +120,14 @@ class Trainer:
         if demos.transitions.obs.shape[1] != obs_dim:
             raise ValueError(f"demo observations have size {demos.transitions.obs.shape[1]}, "
                              f"layout {self.layout.name!r} needs {obs_dim}")
-        self.agent = TD3BC(obs_dim, config)
+        self.obs_dim = obs_dim
+        self.agent = agent if agent is not None else make_agent(obs_dim, config)
         device = self.agent.device
-        self.demo_buffer = DemoBuffer(demos.transitions, self.agent)
-        # Never more rows than the run can fill (the fast preset needs far fewer than 1e6); a
-        # resumed run with more epochs grows the buffer (ReplayBuffer.load_state_dict).
-        self.buffer = ReplayBuffer(min(config.buffer_size, config.prefill_steps
-                                       + config.epochs * config.steps_per_epoch), obs_dim, device)
+        if buffers is not None:
+            self.demo_buffer, self.buffer = buffers
+        else:
+            self.demo_buffer = DemoBuffer(demos.transitions, self.agent)
+            self.buffer = ReplayBuffer(buffer_rows(config), obs_dim, device)
         self.np_rng = np.random.default_rng([config.seed, 1])  # exploration actions
         self.gen = torch.Generator(device=device).manual_seed(config.seed)  # sampling, noise
         self.epoch = 0
@@ -134,7 +153,7 @@ class Trainer:
             self._step_env(self.np_rng.uniform(-1.0, 1.0, (c.num_envs, 2)))
         stats = np.concatenate([self.demos.transitions.obs,
                                 self.buffer.obs[: self.buffer.size].cpu().numpy()])
-        self.agent.normalizer.fit(stats)
+        self.agent.fit_normalizer(stats)
 
     def _explore(self) -> np.ndarray:
         u = self.agent.act(self.obs)
@@ -162,9 +181,15 @@ class Trainer:
                     sums[key] = sums.get(key, 0.0) + value
                     counts[key] = counts.get(key, 0) + 1
         mean = {k: float(v) / counts[k] for k, v in sums.items()}  # one host sync per epoch
+        return self.close_epoch(mean, time.perf_counter() - t0)
+
+    def close_epoch(self, mean: dict[str, float], seconds: float) -> EpochMetrics:
+        """Evaluate, count the epoch and record its metrics (``mean``: mean update losses)."""
+        c, agent = self.config, self.agent
+        t0 = time.perf_counter()
         ev = self.evaluate_epoch()
         self.epoch += 1
-        self.elapsed += time.perf_counter() - t0
+        self.elapsed += seconds + time.perf_counter() - t0
         m = EpochMetrics(
             epoch=self.epoch, epochs=c.epochs, env_steps=self.env_steps, updates=agent.updates,
             eval_return=float(ev.returns.mean()), eval_length=float(ev.lengths.mean()),
@@ -192,20 +217,28 @@ class Trainer:
     # -- the whole run -------------------------------------------------------------------
     def train(self, resume: bool = True) -> TrainResult:
         """Run (or continue) to ``config.epochs``; returns when finished or cancelled."""
+        self.start(resume)
+        while self.epoch < self.config.epochs:
+            m = self.run_epoch()
+            if self.after_epoch(m) is False:
+                return TrainResult("cancelled", self.agent, self.history, self.out_dir)
+        return TrainResult("finished", self.agent, self.history, self.out_dir)
+
+    def start(self, resume: bool = True) -> None:
+        """Load the checkpoint when resuming, otherwise pre-fill."""
         if resume and self.out_dir is not None and (self.out_dir / CHECKPOINT).exists():
             self.load_checkpoint(self.out_dir / CHECKPOINT)
         if self.obs is None:
             self.prefill()
-        while self.epoch < self.config.epochs:
-            m = self.run_epoch()
-            self._write_metrics()
-            last = self.epoch == self.config.epochs
-            keep_going = self.callback(m) if self.callback else True
-            if last or self.epoch % self.config.checkpoint_every == 0 or keep_going is False:
-                self.save_checkpoint()
-            if keep_going is False:
-                return TrainResult("cancelled", self.agent, self.history, self.out_dir)
-        return TrainResult("finished", self.agent, self.history, self.out_dir)
+
+    def after_epoch(self, m: EpochMetrics) -> bool:
+        """Write metrics, tell the callback, checkpoint when due; False: the run is cancelled."""
+        self._write_metrics()
+        last = self.epoch == self.config.epochs
+        keep_going = self.callback(m) if self.callback else True
+        if last or self.epoch % self.config.checkpoint_every == 0 or keep_going is False:
+            self.save_checkpoint()
+        return keep_going is not False
 
     # -- checkpoints ---------------------------------------------------------------------
     def state_dict(self) -> dict:

@@ -173,6 +173,9 @@ class TD3BC:
         x = torch.as_tensor(obs, dtype=torch.float32, device=self.device)
         return self.actor(self.normalizer(x)).cpu().numpy()
 
+    def fit_normalizer(self, obs: np.ndarray) -> None:
+        self.normalizer.fit(obs)
+
     def set_schedule(self, epoch: int) -> None:
         """Apply the lambda switch and the actor learning-rate drop for ``epoch``."""
         self.lambda_rl, self.lambda_bc = self.config.lambdas(epoch)

@@ -29,7 +29,7 @@ def without_time(metrics: list[EpochMetrics]) -> list[dict]:
 
 def actor_params(trainer_or_agent) -> list[torch.Tensor]:
     agent = getattr(trainer_or_agent, "agent", trainer_or_agent)
-    return [p.detach().clone() for p in agent.actor.parameters()]
+    return [p.clone() for p in agent.state_dict()["actor"].values()]
 
 
 def assert_same_params(a: list[torch.Tensor], b: list[torch.Tensor]) -> None:
@@ -172,13 +172,14 @@ def test_checkpoint_contents(run_a):
     agent = ck["agent"]
     for net in ("actor", "critic", "actor_target", "critic_target"):
         assert agent[net] and all(isinstance(t, torch.Tensor) for t in agent[net].values())
-    for name, param in trainer.agent.actor.state_dict().items():
+    for name, param in trainer.agent.state_dict()["actor"].items():
         assert torch.equal(agent["actor"][name], param)
     for opt in ("actor_opt", "critic_opt"):
         assert agent[opt]["state"] and agent[opt]["param_groups"]
     assert agent["actor_opt"]["param_groups"][0]["lr"] == 1e-5
-    assert torch.equal(agent["normalizer"]["mean"], trainer.agent.normalizer.mean)
-    assert torch.equal(agent["normalizer"]["std"], trainer.agent.normalizer.std)
+    live = trainer.agent.state_dict()["normalizer"]
+    assert torch.equal(agent["normalizer"]["mean"], live["mean"])
+    assert torch.equal(agent["normalizer"]["std"], live["std"])
     assert not torch.all(agent["normalizer"]["std"] == 1.0)  # fitted, not the initial stats
     assert agent["updates"] == 60
     assert ck["epoch"] == 3 and ck["env_steps"] == 500
@@ -218,9 +219,9 @@ def test_resume_equals_an_uninterrupted_run(run_a, run_b):
     assert result_b.status == "finished"
     assert [m.epoch for m in result_b.metrics] == [1, 2, 3]
     assert_same_params(actor_params(resumed), actor_params(trainer_a))
-    for p, q in zip(resumed.agent.critic.parameters(), trainer_a.agent.critic.parameters(),
-                    strict=True):
-        assert torch.equal(p, q)
+    critic_b = resumed.agent.state_dict()["critic"]
+    for name, p in trainer_a.agent.state_dict()["critic"].items():
+        assert torch.equal(critic_b[name], p)
     assert without_time(result_b.metrics) == without_time(result_a.metrics)
     assert torch.equal(rows(resumed.buffer), rows(trainer_a.buffer))
     obs = trainer_a.obs

@@ -1,0 +1,420 @@
+"""The fast TD3+BC learner: E independent agents updated together, hand-written gradients.
+
+Same algorithm, same numbers as the reference :class:`trainer.td3bc.TD3BC` (which stays the
+readable, autograd version and the oracle of the tests); what differs is only how the
+arithmetic is laid out for speed:
+
+- **Stacked agents.** Every layer of every network is one ``(G, in, out)`` tensor whose
+  leading dimension runs over agents (actors: ``G = E``; twin critics: ``G = 2E``, agent ``e``'s
+  Q1 and Q2 at ``2e`` and ``2e + 1``). One batched matmul evaluates a layer for all agents
+  and both critics. With ``E = 1`` this is the single-policy fast path.
+- **One flat buffer per network kind.** All layers of all agents' actors live in one
+  contiguous tensor, their gradients in another, so one fused Adam kernel steps every actor
+  (and one every critic), and one ``lerp_`` moves every target network. Adam and Polyak are
+  elementwise, so a flat buffer is exactly per-agent Adam and Polyak.
+- **Gradients by hand** (forward saves each layer's input; backward is three batched matmuls
+  per layer, written straight into the gradient buffer with ``out=``): no autograd graph, no
+  allocation of gradient tensors, and the actor step propagates through Q1 *without*
+  computing the critic's weight gradients, which the actor step does not use (the reference
+  discards them before the next critic step; skipping them changes nothing).
+- **Precision** (``TrainConfig.precision``): ``fp32``, or ``bf16`` where the matmuls and the
+  activations they read run in bfloat16 (this CPU's AMX tiles) while weights, optimiser
+  moments, losses, targets and Adam stay fp32 (master weights). Acting and export always use
+  the fp32 weights.
+
+Agent ``e``'s state converts to and from the reference's ``state_dict`` format
+(:meth:`agent_state_dict` / :meth:`load_agent_state_dict`), so a checkpoint written by either
+learner resumes in the other, and exported policies are the same files.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+
+from trainer.config import TrainConfig
+from trainer.td3bc import Batch, policy_bounds
+
+_DTYPES = {"fp32": torch.float32, "bf16": torch.bfloat16}
+
+
+class _Net:
+    """Layer views into one flat buffer for ``groups`` stacked MLPs with ``dims`` widths.
+
+    The flat layout is layer-major: layer ``l``'s weights for all groups, then its biases,
+    then the next layer; each view is contiguous ``(G, in, out)`` / ``(G, 1, out)``.
+    """
+
+    def __init__(self, dims: list[int], groups: int) -> None:
+        self.dims, self.groups = dims, groups
+        self.shapes: list[tuple[tuple[int, ...], tuple[int, ...]]] = []
+        self.offsets: list[tuple[int, int]] = []
+        n = 0
+        for a, b in zip(dims[:-1], dims[1:], strict=True):
+            self.offsets.append((n, n + groups * a * b))
+            n += groups * a * b + groups * b
+            self.shapes.append(((groups, a, b), (groups, 1, b)))
+        self.numel = n
+
+    def views(self, flat: torch.Tensor) -> list[tuple[torch.Tensor, torch.Tensor]]:
+        out = []
+        for (ws, bs), (ow, ob) in zip(self.shapes, self.offsets, strict=True):
+            out.append((flat[ow:ob].view(ws), flat[ob:ob + math.prod(bs)].view(bs)))
+        return out
+
+    def init(self, flat: torch.Tensor, gen: torch.Generator) -> None:
+        """Like ``nn.Linear``: weights and biases uniform in +-1/sqrt(fan_in)."""
+        for (w, b), n_in in zip(self.views(flat), self.dims[:-1], strict=True):
+            bound = 1.0 / math.sqrt(n_in)
+            w.uniform_(-bound, bound, generator=gen)
+            b.uniform_(-bound, bound, generator=gen)
+
+
+def _forward(layers, x: torch.Tensor, keep: bool) -> tuple[torch.Tensor, list[torch.Tensor]]:
+    """ReLU MLP over stacked groups ``(G, B, in) -> (G, B, out)``; ``keep`` saves each
+    layer's input (post-ReLU activations) for :func:`_backward`."""
+    saved = []
+    last = len(layers) - 1
+    for i, (w, b) in enumerate(layers):
+        if keep:
+            saved.append(x)
+        x = torch.baddbmm(b, x, w)
+        if i < last:
+            x = torch.relu_(x)
+    return x, saved
+
+
+def _backward(layers, saved: list[torch.Tensor], dout: torch.Tensor, grads=None,
+              need_input: bool = False) -> torch.Tensor | None:
+    """Backpropagate ``dout`` (the gradient at the MLP's output).
+
+    Writes weight and bias gradients into ``grads`` (views of the fp32 gradient buffer) when
+    given; returns the gradient at the input when ``need_input``.
+    """
+    dz = dout
+    for i in range(len(layers) - 1, -1, -1):
+        w, _ = layers[i]
+        h = saved[i]
+        if grads is not None:
+            gw, gb = grads[i]
+            if gw.dtype == dz.dtype:
+                torch.bmm(h.transpose(1, 2), dz, out=gw)
+            else:
+                gw.copy_(torch.bmm(h.transpose(1, 2), dz))
+            torch.sum(dz, dim=1, keepdim=True, dtype=gb.dtype, out=gb)
+        if i == 0 and not need_input:
+            return None
+        dh = torch.bmm(dz, w.transpose(1, 2))
+        if i == 0:
+            return dh
+        dz = torch.ops.aten.threshold_backward(dh, h, 0)  # ReLU': h > 0
+    return None
+
+
+class StackedTD3BC:
+    """E agents' TD3+BC, one :meth:`update` for all (see the module docstring)."""
+
+    def __init__(self, obs_dim: int, config: TrainConfig, agents: int = 1,
+                 seeds: list[int] | None = None) -> None:
+        if config.precision not in _DTYPES:
+            raise ValueError(f"precision must be one of {', '.join(_DTYPES)}, got "
+                             f"{config.precision!r}")
+        self.config = config
+        self.E = agents
+        self.obs_dim = obs_dim
+        self.device = torch.device(config.device)
+        self.cdtype = _DTYPES[config.precision]
+        self.low, self.high = policy_bounds(config)
+        h = list(config.hidden)
+        self.actor_net = _Net([obs_dim, *h, 2], agents)
+        self.critic_net = _Net([obs_dim + 2, *h, 1], 2 * agents)
+        z = lambda n: torch.zeros(n, device=self.device)  # noqa: E731
+        self.actor_flat, self.critic_flat = z(self.actor_net.numel), z(self.critic_net.numel)
+        self.actor_grad = z(self.actor_net.numel)
+        self.critic_grad = z(self.critic_net.numel)
+        self.actor_flat.grad, self.critic_flat.grad = self.actor_grad, self.critic_grad
+        seeds = list(seeds) if seeds is not None else [config.seed + e for e in range(agents)]
+        if len(seeds) != agents:
+            raise ValueError(f"{agents} agents need {agents} seeds, got {len(seeds)}")
+        self._init_weights(seeds)
+        self.actor_target = self.actor_flat.clone()
+        self.critic_target = self.critic_flat.clone()
+        self.actor = self.actor_net.views(self.actor_flat)
+        self.critic = self.critic_net.views(self.critic_flat)
+        self.actor_t = self.actor_net.views(self.actor_target)
+        self.critic_t = self.critic_net.views(self.critic_target)
+        self.actor_g = self.actor_net.views(self.actor_grad)
+        self.critic_g = self.critic_net.views(self.critic_grad)
+        self.mean = torch.zeros(agents, 1, obs_dim, device=self.device)
+        self.std = torch.ones(agents, 1, obs_dim, device=self.device)
+        fused = self.device.type in ("cpu", "cuda")
+        self.actor_opt = torch.optim.Adam([self.actor_flat], lr=config.actor_lr, fused=fused)
+        self.critic_opt = torch.optim.Adam([self.critic_flat], lr=config.critic_lr,
+                                           fused=fused)
+        self.updates = 0
+        self.lambda_rl, self.lambda_bc = config.lambda_rl, config.lambda_bc
+        self._views: dict[int, list] = {}
+        self._low: dict[int, tuple] = {}
+        self._cast_all()
+
+    def _init_weights(self, seeds: list[int]) -> None:
+        """Each agent's networks from its own seed (agent e alone would get the same)."""
+        one_a, one_c = _Net(self.actor_net.dims, 1), _Net(self.critic_net.dims, 2)
+        a_views, c_views = self.actor_net.views(self.actor_flat), self.critic_net.views(
+            self.critic_flat)
+        for e, seed in enumerate(seeds):
+            gen = torch.Generator().manual_seed(int(seed))
+            fa, fc = torch.zeros(one_a.numel), torch.zeros(one_c.numel)
+            one_a.init(fa, gen)
+            one_c.init(fc, gen)
+            for (w, b), (w1, b1) in zip(a_views, one_a.views(fa), strict=True):
+                w[e].copy_(w1[0])
+                b[e].copy_(b1[0])
+            for (w, b), (w1, b1) in zip(c_views, one_c.views(fc), strict=True):
+                w[2 * e: 2 * e + 2].copy_(w1)
+                b[2 * e: 2 * e + 2].copy_(b1)
+
+    # -- precision -----------------------------------------------------------------------
+    def _cast(self, net: _Net, flat: torch.Tensor):
+        """Layer views in the compute precision: the fp32 views themselves (built once), or
+        a bf16 copy written into a buffer kept per source (a fresh 26 MB allocation per call
+        measured twice as slow as copying into a kept one)."""
+        key = flat.data_ptr()
+        if self.cdtype == torch.float32:
+            if key not in self._views:
+                self._views[key] = net.views(flat)
+            return self._views[key]
+        if key not in self._low:
+            buf = torch.empty(flat.shape, dtype=self.cdtype, device=flat.device)
+            self._low[key] = (buf, net.views(buf))
+        buf, views = self._low[key]
+        buf.copy_(flat)
+        return views
+
+    def _cast_targets(self) -> None:
+        self._actor_t_c = self._cast(self.actor_net, self.actor_target)
+        self._critic_t_c = self._cast(self.critic_net, self.critic_target)
+
+    def _cast_all(self) -> None:
+        """Compute-precision copies, refreshed only when their fp32 weights change: the
+        critic's after each critic step (it serves that update's actor step and the next
+        update's critic step), the actor's after each actor step, the targets' after Polyak."""
+        self._critic_c = self._cast(self.critic_net, self.critic_flat)
+        self._actor_c = self._cast(self.actor_net, self.actor_flat)
+        self._cast_targets()
+
+    # -- acting --------------------------------------------------------------------------
+    def normalize(self, obs: torch.Tensor) -> torch.Tensor:
+        return (obs - self.mean) / self.std
+
+    def _critic_in(self, obs_n: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        """(E, B, D+2) -> (2E, B, D+2): each agent's rows for its Q1 and its Q2."""
+        x = torch.cat([obs_n, action], dim=-1)
+        e, b, d = x.shape
+        return x.unsqueeze(1).expand(e, 2, b, d).reshape(2 * e, b, d)
+
+    @torch.no_grad()
+    def act_all(self, obs: torch.Tensor | np.ndarray) -> torch.Tensor:
+        """Deterministic actor-space actions ``(E, N, 2)`` for raw ``(E, N, D)`` observations,
+        with the fp32 weights."""
+        x = torch.as_tensor(obs, dtype=torch.float32, device=self.device)
+        return torch.tanh(_forward(self.actor, self.normalize(x), keep=False)[0])
+
+    @torch.no_grad()
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """Single-agent interface (E = 1): ``(N, D)`` raw observations -> ``(N, 2)``."""
+        if self.E != 1:
+            raise ValueError("act() is for one agent; use act_all() or act_agent()")
+        return self.act_all(np.asarray(obs)[None])[0].cpu().numpy()
+
+    @torch.no_grad()
+    def act_agent(self, e: int, obs: np.ndarray) -> np.ndarray:
+        """Agent ``e``'s deterministic actions for ``(N, D)`` raw observations."""
+        x = torch.as_tensor(obs, dtype=torch.float32, device=self.device)
+        h = (x - self.mean[e]) / self.std[e]
+        last = len(self.actor) - 1
+        for i, (w, b) in enumerate(self.actor):
+            h = torch.addmm(b[e], h, w[e])
+            if i < last:
+                h = torch.relu_(h)
+        return torch.tanh(h).cpu().numpy()
+
+    def scale(self, u) -> np.ndarray:
+        """Actor space [-1, 1]^2 -> physical (v m/s, omega rad/s) within the policy bounds."""
+        u = np.asarray(u, dtype=np.float64)
+        return self.low + (u + 1.0) * 0.5 * (self.high - self.low)
+
+    def unscale(self, a) -> np.ndarray:
+        a = np.asarray(a, dtype=np.float64)
+        return np.clip(2.0 * (a - self.low) / (self.high - self.low) - 1.0, -1.0, 1.0)
+
+    def fit_normalizer(self, obs: np.ndarray, e: int = 0) -> None:
+        """Agent ``e``'s frozen statistics (see ``Normalizer`` in :mod:`trainer.td3bc`)."""
+        self.mean[e, 0] = torch.as_tensor(obs.mean(axis=0), dtype=torch.float32)
+        self.std[e, 0] = torch.as_tensor(np.maximum(obs.std(axis=0), 1e-3), dtype=torch.float32)
+
+    def set_schedule(self, epoch: int) -> None:
+        self.lambda_rl, self.lambda_bc = self.config.lambdas(epoch)
+        for group in self.actor_opt.param_groups:
+            group["lr"] = self.config.actor_lr_at(epoch)
+
+    # -- learning ------------------------------------------------------------------------
+    @torch.no_grad()
+    def update(self, batch: Batch, noise: torch.Tensor) -> dict[str, torch.Tensor]:
+        """One TD3+BC step for every agent.
+
+        ``batch`` tensors are ``(E, B, ...)`` (or ``(B, ...)`` when E = 1), demo rows first;
+        ``noise`` is standard normal ``(E, B, 2)``. Returns per-agent 0-d-per-agent ``(E,)``
+        tensors ``critic_loss``, ``q_mean`` and, on actor steps, ``actor_loss`` and
+        ``bc_loss`` (no host sync).
+        """
+        c, E, cd = self.config, self.E, self.cdtype
+        if batch.obs.dim() == 2:  # one agent's (B, ...) batch
+            batch = Batch(*(t.unsqueeze(0) for t in batch[:5]), n_demo=batch.n_demo)
+            noise = noise.unsqueeze(0)
+        obs, action, reward, next_obs, not_done = batch[:5]
+        n_demo = batch.n_demo
+        B = obs.shape[1]
+        obs_n = self.normalize(obs)
+        next_n = self.normalize(next_obs)
+
+        # critic targets: r + gamma * (1 - done) * min(Q1', Q2')(s', clip(pi'(s') + eps))
+        smooth = (noise * c.policy_noise).clamp_(-c.noise_clip, c.noise_clip)
+        next_u = _forward(self._actor_t_c, next_n.to(cd), keep=False)[0].float()
+        next_a = (torch.tanh_(next_u) + smooth).clamp_(-1.0, 1.0)
+        tq = _forward(self._critic_t_c, self._critic_in(next_n, next_a).to(cd),
+                      keep=False)[0].float().view(E, 2, B)
+        target = reward + c.gamma * not_done * tq.amin(dim=1)
+
+        # critic step: loss = sum over Q1, Q2 of mean_B (Q - target)^2
+        critic_c = self._critic_c
+        q, saved = _forward(critic_c, self._critic_in(obs_n, action).to(cd), keep=True)
+        q = q.float().view(E, 2, B)
+        err = q - target.unsqueeze(1)
+        critic_loss = (err * err).mean(dim=2).sum(dim=1)
+        dq = (err * (2.0 / B)).to(cd).view(2 * E, B, 1)
+        _backward(critic_c, saved, dq, grads=self.critic_g)
+        self.critic_opt.step()
+        self._critic_c = self._cast(self.critic_net, self.critic_flat)
+        self.updates += 1
+        out = {"critic_loss": critic_loss, "q_mean": q[:, 0].mean(dim=1)}
+
+        if self.updates % c.policy_delay == 0:
+            actor_c = self._actor_c
+            u, a_saved = _forward(actor_c, obs_n.to(cd), keep=True)
+            pi = torch.tanh(u.float())
+            # Q1 of the just-updated critic: agent e's group 2e, no weight gradients needed
+            q1_layers = [(w[0::2], b[0::2]) for w, b in self._critic_c]
+            x = torch.cat([obs_n, pi], dim=-1).to(cd)
+            j, q_saved = _forward(q1_layers, x, keep=True)
+            bc_err = pi[:, :n_demo] - action[:, :n_demo]
+            bc = (bc_err * bc_err).sum(dim=-1).mean(dim=1)
+            j_mean = j.float().squeeze(-1).mean(dim=1)
+            actor_loss = -self.lambda_rl * j_mean + self.lambda_bc * bc
+            dj = torch.full_like(j, -self.lambda_rl / B)
+            dx = _backward(q1_layers, q_saved, dj, need_input=True)
+            dpi = dx[..., -2:].float()
+            dpi[:, :n_demo] += bc_err * (2.0 * self.lambda_bc / n_demo)
+            du = (dpi * (1.0 - pi * pi)).to(cd)  # tanh'
+            _backward(actor_c, a_saved, du, grads=self.actor_g)
+            self.actor_opt.step()
+            self._actor_c = self._cast(self.actor_net, self.actor_flat)
+            self.actor_target.lerp_(self.actor_flat, c.tau)
+            self.critic_target.lerp_(self.critic_flat, c.tau)
+            self._cast_targets()
+            out["actor_loss"] = actor_loss
+            out["bc_loss"] = bc
+        return out
+
+    # -- agent e in the reference's state_dict format ------------------------------------
+    def _actor_params(self, flat: torch.Tensor, e: int) -> dict[str, torch.Tensor]:
+        out = {}
+        for i, (w, b) in enumerate(self.actor_net.views(flat)):
+            out[f"net.{2 * i}.weight"] = w[e].t()  # nn.Linear keeps (out, in)
+            out[f"net.{2 * i}.bias"] = b[e, 0]
+        return out
+
+    def _critic_params(self, flat: torch.Tensor, e: int) -> dict[str, torch.Tensor]:
+        layers = self.critic_net.views(flat)
+        out = {f"weights.{i}": w[2 * e: 2 * e + 2] for i, (w, _) in enumerate(layers)}
+        out.update({f"biases.{i}": b[2 * e: 2 * e + 2] for i, (_, b) in enumerate(layers)})
+        return out
+
+    def _opt_state(self, opt: torch.optim.Optimizer, flat: torch.Tensor, views) -> dict:
+        state = opt.state.get(flat, {})
+        keys = list(views(flat))
+        group = {k: v for k, v in opt.param_groups[0].items() if k != "params"}
+        group["params"] = list(range(len(keys)))
+        out_state = {}
+        if state:
+            avg, sq = views(state["exp_avg"]), views(state["exp_avg_sq"])
+            for i, k in enumerate(keys):
+                out_state[i] = {"step": state["step"].clone(), "exp_avg": avg[k].clone(),
+                                "exp_avg_sq": sq[k].clone()}
+        return {"state": out_state, "param_groups": [group]}
+
+    def agent_state_dict(self, e: int) -> dict:
+        """Agent ``e`` exactly as :meth:`trainer.td3bc.TD3BC.state_dict` writes it."""
+        clone = lambda d: {k: v.detach().clone().contiguous() for k, v in d.items()}  # noqa: E731
+        av = lambda f: self._actor_params(f, e)  # noqa: E731
+        cv = lambda f: self._critic_params(f, e)  # noqa: E731
+        return {"normalizer": {"mean": self.mean[e, 0].clone(), "std": self.std[e, 0].clone()},
+                "actor": clone(av(self.actor_flat)), "critic": clone(cv(self.critic_flat)),
+                "actor_target": clone(av(self.actor_target)),
+                "critic_target": clone(cv(self.critic_target)),
+                "actor_opt": self._opt_state(self.actor_opt, self.actor_flat, av),
+                "critic_opt": self._opt_state(self.critic_opt, self.critic_flat, cv),
+                "updates": self.updates, "lambdas": (self.lambda_rl, self.lambda_bc)}
+
+    @torch.no_grad()
+    def load_agent_state_dict(self, e: int, state: dict) -> None:
+        """Load agent ``e`` from a reference-format state; the optimiser step count and the
+        update counter are shared by all agents, so every agent must agree on them."""
+        av = lambda f: self._actor_params(f, e)  # noqa: E731
+        cv = lambda f: self._critic_params(f, e)  # noqa: E731
+        self.mean[e, 0] = state["normalizer"]["mean"].to(self.device)
+        self.std[e, 0] = state["normalizer"]["std"].to(self.device)
+        for flat, views, key in ((self.actor_flat, av, "actor"),
+                                 (self.critic_flat, cv, "critic"),
+                                 (self.actor_target, av, "actor_target"),
+                                 (self.critic_target, cv, "critic_target")):
+            for name, view in views(flat).items():
+                view.copy_(state[key][name])
+        for opt, flat, views, key in ((self.actor_opt, self.actor_flat, av, "actor_opt"),
+                                      (self.critic_opt, self.critic_flat, cv, "critic_opt")):
+            saved = state[key]
+            group = saved["param_groups"][0]
+            for name in ("lr", "betas", "eps", "weight_decay"):
+                opt.param_groups[0][name] = group[name]
+            if not saved["state"]:
+                continue
+            st = opt.state.setdefault(flat, {})
+            if not st:
+                st["step"] = torch.zeros((), dtype=torch.float32, device=self.device)
+                st["exp_avg"] = torch.zeros_like(flat)
+                st["exp_avg_sq"] = torch.zeros_like(flat)
+            names = list(views(flat))
+            step = saved["state"][0]["step"]
+            if e > 0 and float(st["step"]) != float(step):
+                raise ValueError("agents trained together must share their optimiser step "
+                                 f"count ({float(st['step'])} vs {float(step)})")
+            st["step"].fill_(float(step))
+            avg, sq = views(st["exp_avg"]), views(st["exp_avg_sq"])
+            for i, name in enumerate(names):
+                avg[name].copy_(saved["state"][i]["exp_avg"])
+                sq[name].copy_(saved["state"][i]["exp_avg_sq"])
+        if e > 0 and int(state["updates"]) != self.updates:
+            raise ValueError("agents trained together must have the same number of updates "
+                             f"({self.updates} vs {state['updates']})")
+        self.updates = int(state["updates"])
+        self.lambda_rl, self.lambda_bc = state["lambdas"]
+        self._cast_all()
+
+    # single-agent (E = 1) interface used by the training loop
+    def state_dict(self) -> dict:
+        return self.agent_state_dict(0)
+
+    def load_state_dict(self, state: dict) -> None:
+        self.load_agent_state_dict(0, state)
