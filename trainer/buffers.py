@@ -10,17 +10,24 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from trainer.stacked import StackedTD3BC
 from trainer.td3bc import TD3BC, Batch
 from trainer.transitions import Transitions
 
+FIELDS = ("obs", "action", "reward", "next_obs", "not_done")
+
 
 class _Store:
-    def __init__(self, capacity: int, obs_dim: int, device: torch.device) -> None:
+    def __init__(self, capacity: int, obs_dim: int, device: torch.device,
+                 storage: dict[str, torch.Tensor] | None = None) -> None:
+        """``storage``: tensors to use instead of allocating (one agent's rows of a
+        :class:`StackedStorage`), at least ``capacity`` rows each."""
         self.capacity = int(capacity)
         self.device = device
-        z = lambda *shape: torch.zeros(shape, dtype=torch.float32, device=device)  # noqa: E731
-        self.obs, self.next_obs = z(capacity, obs_dim), z(capacity, obs_dim)
-        self.action, self.reward, self.not_done = z(capacity, 2), z(capacity), z(capacity)
+        if storage is None:
+            storage = StackedStorage(1, capacity, obs_dim, device).agent(0)
+        for key in FIELDS:
+            setattr(self, key, storage[key][:capacity])
         self.size = 0
 
     def take(self, idx: torch.Tensor) -> tuple[torch.Tensor, ...]:
@@ -40,11 +47,26 @@ class _Store:
             getattr(self, key)[:n] = state[key].to(self.device)
 
 
+class StackedStorage:
+    """``(E, rows, ...)`` tensors holding E agents' buffers, so one indexing operation draws
+    every agent's batch (:func:`stacked_batch`)."""
+
+    def __init__(self, agents: int, rows: int, obs_dim: int, device: torch.device) -> None:
+        z = lambda *shape: torch.zeros(shape, dtype=torch.float32, device=device)  # noqa: E731
+        self.obs, self.next_obs = z(agents, rows, obs_dim), z(agents, rows, obs_dim)
+        self.action = z(agents, rows, 2)
+        self.reward, self.not_done = z(agents, rows), z(agents, rows)
+
+    def agent(self, e: int) -> dict[str, torch.Tensor]:
+        return {key: getattr(self, key)[e] for key in FIELDS}
+
+
 class ReplayBuffer(_Store):
     """Ring buffer of the agent's own transitions (B_E)."""
 
-    def __init__(self, capacity: int, obs_dim: int, device: torch.device) -> None:
-        super().__init__(capacity, obs_dim, device)
+    def __init__(self, capacity: int, obs_dim: int, device: torch.device,
+                 storage: dict[str, torch.Tensor] | None = None) -> None:
+        super().__init__(capacity, obs_dim, device, storage)
         self.ptr = 0
 
     def add(self, obs: np.ndarray, action_u: np.ndarray, reward: np.ndarray,
@@ -83,9 +105,10 @@ class ReplayBuffer(_Store):
 class DemoBuffer(_Store):
     """All demonstration transitions, loaded once and never changed."""
 
-    def __init__(self, demos: Transitions, agent: TD3BC) -> None:
+    def __init__(self, demos: Transitions, agent: TD3BC | StackedTD3BC,
+                 storage: dict[str, torch.Tensor] | None = None) -> None:
         device = agent.device
-        super().__init__(demos.size, demos.obs.shape[1], device)
+        super().__init__(demos.size, demos.obs.shape[1], device, storage)
         t = lambda a: torch.as_tensor(np.asarray(a), dtype=torch.float32)  # noqa: E731
         self.obs[:] = t(demos.obs).to(device)
         self.next_obs[:] = t(demos.next_obs).to(device)
@@ -101,4 +124,22 @@ def merged_batch(demo: DemoBuffer, exp: ReplayBuffer, n_demo: int, n_exp: int,
     d = torch.randint(0, demo.size, (n_demo,), generator=gen, device=gen.device)
     e = torch.randint(0, exp.size, (n_exp,), generator=gen, device=gen.device)
     parts = [torch.cat(pair) for pair in zip(demo.take(d), exp.take(e), strict=True)]
+    return Batch(*parts, n_demo=n_demo)
+
+
+def stacked_batch(demo: StackedStorage, demo_sizes: torch.Tensor, exp: StackedStorage,
+                  exp_size: int, n_demo: int, n_exp: int, gen: torch.Generator) -> Batch:
+    """Every agent's merged batch at once, ``(E, n_demo + n_exp, ...)``, demo rows first.
+
+    Agent e's demo rows are uniform over its own ``demo_sizes[e]`` transitions (float64
+    uniforms scaled by the size, no modulo bias worth naming at these sizes); the experience
+    buffers all hold ``exp_size`` rows (the agents step in lockstep).
+    """
+    E = demo_sizes.shape[0]
+    u = torch.rand((E, n_demo), generator=gen, dtype=torch.float64, device=gen.device)
+    d = torch.minimum((u * demo_sizes[:, None]).long(), demo_sizes[:, None] - 1)
+    x = torch.randint(0, exp_size, (E, n_exp), generator=gen, device=gen.device)
+    rows = torch.arange(E, device=gen.device)[:, None]
+    parts = [torch.cat([getattr(demo, k)[rows, d], getattr(exp, k)[rows, x]], dim=1)
+             for k in FIELDS]
     return Batch(*parts, n_demo=n_demo)
