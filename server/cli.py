@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from collections.abc import Callable, Sequence
 
@@ -237,6 +238,89 @@ def _train(args: argparse.Namespace) -> int:
     return 0
 
 
+def _many_jobs(paths: list[str], layouts: list[str], seed: int) -> list:
+    """One AgentJob per (demo set or stroke directory, layout), seeds seed, seed+1, ..."""
+    from pathlib import Path
+
+    from trainer.many import AgentJob
+    from trainer.stroke import load_stroke
+
+    pairs = []
+    for path in paths:
+        p = Path(path)
+        if p.is_file():
+            found = [_demoset_layout(path)]
+        elif p.is_dir():
+            found = sorted({_load_stroke(str(f), load_stroke).layout
+                            for f in sorted(p.glob("*.json"))})
+            if not found:
+                raise CLIError(f"no stroke files (*.json) in {path}")
+        else:
+            raise CLIError(f"{path}: no such file or directory")
+        pairs += [(p, layout) for layout in found if not layouts or layout in layouts]
+    if not pairs:
+        raise CLIError("no demonstrations of the requested layouts")
+    jobs, names = [], set()
+    for i, (p, layout) in enumerate(pairs):
+        name = f"{p.stem if p.is_file() else p.name}-{layout}"
+        if name in names:
+            raise CLIError(f"two inputs would both be named {name!r}; rename one")
+        names.add(name)
+        jobs.append(AgentJob(name, _collect_demos(str(p), layout, participant=p.stem),
+                             seed + i))
+    return jobs
+
+
+def _demoset_layout(path: str) -> str:
+    from trainer.demoset import DemoSetError, load_demoset
+
+    try:
+        return load_demoset(path).layout
+    except DemoSetError as err:
+        raise CLIError(str(err)) from None
+
+
+def _train_many(args: argparse.Namespace) -> int:
+    import time
+
+    from trainer.config import preset
+    from trainer.many import plan_groups, train_many
+
+    overrides = _overrides(args.set)
+    if args.epochs is not None:
+        overrides["epochs"] = args.epochs
+    try:
+        config = preset(args.preset, overrides)
+    except ValueError as err:
+        raise CLIError(str(err)) from None
+    if config.engine != "fast":
+        raise CLIError("train-many needs engine=fast (agents are updated together)")
+    jobs = _many_jobs(args.demos, args.layout, args.seed)
+    try:
+        groups = plan_groups(jobs, args.processes, args.group_size)
+    except ValueError as err:
+        raise CLIError(str(err)) from None
+    print(f"training {len(jobs)} policies in {len(groups)} group(s) of "
+          f"{', '.join(str(len(g)) for g in groups)} on {min(args.processes, len(groups))} "
+          f"process(es), preset {args.preset} ({config.precision}): {config.epochs} epochs x "
+          f"{config.updates_per_epoch} updates each", file=sys.stderr)
+    t0 = time.perf_counter()
+    try:
+        results = train_many(config, jobs, args.out, processes=args.processes,
+                             group_size=args.group_size, resume=not args.no_resume)
+    except ValueError as err:  # checkpoints that cannot be resumed with these settings
+        raise CLIError(f"{args.out}: {err}") from None
+    wall = time.perf_counter() - t0
+    done = sum(r.agent_updates for r in results)
+    for r in results:
+        for name, success in zip(r.names, r.success, strict=True):
+            print(f"{name}: {r.status}, last eval success {success:.0%}")
+    print(f"{len(jobs)} policies in {wall:.0f} s: {done} agent-updates, "
+          f"{done / wall:.0f} agent-updates/s end to end (interaction, evaluation and export "
+          f"included); run directories under {args.out}")
+    return 0
+
+
 def _evaluate(args: argparse.Namespace) -> int:
     from trainer.artifacts import load_run
     from trainer.evaluate import evaluate_policy
@@ -347,17 +431,51 @@ def _bench_api(args: argparse.Namespace) -> int:
     return 0
 
 
+def _int_list(text: str) -> list[int]:
+    try:
+        values = [int(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected comma-separated integers, got {text!r}") from None
+    if not values or min(values) < 1:
+        raise argparse.ArgumentTypeError(f"expected positive integers, got {text!r}")
+    return values
+
+
+def _precision_list(text: str) -> list[str]:
+    values = [v.strip() for v in text.split(",") if v.strip()]
+    bad = [v for v in values if v not in ("fp32", "bf16")]
+    if not values or bad:
+        raise argparse.ArgumentTypeError(f"precisions are fp32 and bf16, got {text!r}")
+    return values
+
+
 def _bench_train(args: argparse.Namespace) -> int:
     from trainer.bench_train import bench_train
 
-    r = bench_train(steps=args.steps)
+    r = bench_train(steps=args.steps, agents=tuple(args.agents),
+                    precisions=tuple(args.precisions), extras=not args.no_extras)
     if args.json:
         print(json.dumps(r, indent=2))
         return 0
+    print(f"{r['gflop_per_update']} GFLOP per agent-update, {r['threads']} threads; reference "
+          f"(autograd) learner {r['reference_updates_per_s']} updates/s")
     for row in r["rows"]:
-        print(f"E={row['agents']} {row['precision']}: ours {row['ours_updates_per_s']} "
-              f"updates/s, SB3 {row['sb3_updates_per_s']} (x{row['ratio']}), "
-              f"{row['peak_fraction']:.0%} of {row['peak_gflops']} GFLOP/s")
+        print(f"E={row['agents']:>3} {row['precision']}: {row['ours_updates_per_s']:>7} "
+              f"updates/s = {row['agent_updates_per_s']:>7} agent-updates/s; SB3 "
+              f"{row['sb3_updates_per_s']} (x{row['ratio']}); {row['peak_fraction']:.0%} of "
+              f"{row['peak_gflops']} GFLOP/s")
+    if "side_by_side" in r:
+        sb = r["side_by_side"]
+        print(f"{sb['processes']} processes x 1 thread, E={sb['agents_each']} {sb['precision']}"
+              f" each: {sb['agent_updates_per_s']} agent-updates/s together")
+    if "single_agent_fp32_by_threads" in r:
+        print("E=1 fp32 by threads: " + ", ".join(
+            f"{t}: {v}/s" for t, v in r["single_agent_fp32_by_threads"].items()))
+    for name, shares in r.get("profile", {}).items():
+        print(f"profile {name}: " + ", ".join(f"{k} {v:.0%}" for k, v in shares.items()))
+    print(f"study ({r['study']['policies']} x {r['study']['updates_each']} updates, "
+          f"{r['study']['configuration']}): {r['study_estimate_hours']} h")
     print(f"whole study (48 x 800k updates): {r['study_estimate_hours']} h; {r['note']}")
     return 0
 
@@ -414,6 +532,27 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-resume", action="store_true", help="ignore an existing checkpoint")
     p.set_defaults(func=_train)
 
+    p = sub.add_parser("train-many", help="train many policies together (a whole study)")
+    p.add_argument("demos", nargs="+", metavar="DEMOS",
+                   help="demo sets (.npz) or directories of stroke files; one policy per demo "
+                        "set and layout, named STEM-LAYOUT")
+    p.add_argument("--out", required=True, help="output directory (one run directory each)")
+    p.add_argument("--layout", action="append", default=[],
+                   help="only this layout (repeatable; default: every layout found)")
+    p.add_argument("--preset", default="fast", help="fast or paper (default: %(default)s)")
+    p.add_argument("--epochs", type=_positive_int)
+    p.add_argument("--seed", type=int, default=0,
+                   help="seed of the first policy; the i-th (in argument order) gets seed+i")
+    p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                   help="override any training config field (repeatable)")
+    p.add_argument("--processes", type=_positive_int, default=os.cpu_count() or 1,
+                   help="worker processes, one torch thread each (default: one per core, "
+                        "%(default)s)")
+    p.add_argument("--group-size", type=_positive_int,
+                   help="agents updated together in one process (default: spread evenly)")
+    p.add_argument("--no-resume", action="store_true", help="ignore existing checkpoints")
+    p.set_defaults(func=_train_many)
+
     p = sub.add_parser("evaluate", help="generalisation tests and fidelity of a trained policy")
     p.add_argument("dir", help="training directory")
     p.add_argument("--json", action="store_true")
@@ -466,7 +605,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_bench_api)
     p = bsub.add_parser("train", help="our TD3+BC update vs Stable-Baselines3 TD3's, one run")
     p.add_argument("--json", action="store_true")
-    p.add_argument("--steps", type=_positive_int, default=300, help="timed updates of each")
+    p.add_argument("--steps", type=_positive_int, default=300,
+                   help="timed updates at E=1 and of SB3 (max(3, steps/E) for E agents)")
+    p.add_argument("--agents", type=_int_list, default=[1, 8, 48], metavar="E,E,...",
+                   help="agents updated together, one row each (default 1,8,48)")
+    p.add_argument("--precisions", type=_precision_list, default=["fp32", "bf16"],
+                   metavar="P,P", help="fp32 and/or bf16 (default both)")
+    p.add_argument("--no-extras", action="store_true",
+                   help="rows only: no thread sweep, side-by-side processes or profile")
     p.set_defaults(func=_bench_train)
     return parser
 

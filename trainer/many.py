@@ -17,6 +17,8 @@ its own buffers (tests/trainer/test_many.py compares the statistics).
 
 from __future__ import annotations
 
+import multiprocessing as mp
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
@@ -191,3 +193,95 @@ class ManyTrainer:
         seconds = time.perf_counter() - t0
         return [t.close_epoch({k: v[e] for k, v in means.items()}, seconds)
                 for e, t in enumerate(self.trainers)]
+
+
+# -- a whole study on one machine ---------------------------------------------------------------
+@dataclass(frozen=True)
+class GroupResult:
+    names: list[str]
+    layout: str
+    status: str
+    seconds: float
+    agent_updates: int  # updates of this run (a resumed run counts only its own)
+    success: list[float]  # last epoch's evaluation success per agent
+
+
+def plan_groups(jobs: list[AgentJob], processes: int,
+                group_size: int | None = None) -> list[list[AgentJob]]:
+    """Split jobs into groups of one layout, at most ``group_size`` agents each.
+
+    (decision) By default a group is as large as spreading all agents evenly over the
+    processes allows, ``ceil(n / processes)``: a larger E amortises each operation over more
+    agents (``navstudy bench train``: agent-updates/s rise with E), and one group per process
+    keeps every core busy until the end.
+    """
+    if processes < 1:
+        raise ValueError(f"processes must be at least 1, got {processes}")
+    size = group_size or max(1, -(-len(jobs) // processes))
+    if size < 1:
+        raise ValueError(f"group size must be at least 1, got {size}")
+    by_layout: dict[str, list[AgentJob]] = {}
+    for job in jobs:
+        by_layout.setdefault(job.demos.layout, []).append(job)
+    groups = []
+    for layout_jobs in by_layout.values():
+        n_groups = -(-len(layout_jobs) // size)
+        for g in range(n_groups):  # balanced: sizes differ by at most one
+            groups.append(layout_jobs[g::n_groups])
+    return groups
+
+
+def _run_group(args: tuple) -> GroupResult:
+    """One group in this (worker) process: train, then export every agent's policy."""
+    config, jobs, out_dir, resume, threads, tag = args
+    from trainer.artifacts import finalize
+
+    torch.set_num_threads(threads)
+    config = replace(config, threads=threads)
+    t0 = time.perf_counter()
+    last = jobs[-1].name
+    start: dict[str, int] = {}
+
+    def progress(name: str, m: EpochMetrics) -> bool:
+        start.setdefault(name, m.epoch - 1)
+        if name == last:
+            eta = (time.perf_counter() - t0) / (m.epoch - start[name]) * (m.epochs - m.epoch)
+            sys.stderr.write(f"[{tag}] epoch {m.epoch:>4}/{m.epochs} | {len(jobs)} "
+                             f"{jobs[0].demos.layout} agents | success of {name} "
+                             f"{m.success_rate:4.0%} | ETA {int(eta // 60)}m{int(eta % 60):02d}s\n")
+            sys.stderr.flush()
+        return True
+
+    many = ManyTrainer(config, jobs, out_dir, callback=progress)
+    status = many.train(resume=resume)
+    epochs_run = many.epoch - start.get(last, many.epoch)
+    for t in many.trainers:
+        finalize(t, t.out_dir)
+    return GroupResult([j.name for j in jobs], jobs[0].demos.layout, status,
+                       time.perf_counter() - t0,
+                       epochs_run * config.updates_per_epoch * len(jobs),
+                       [t.history[-1].success_rate if t.history else float("nan")
+                        for t in many.trainers])
+
+
+def train_many(config: TrainConfig, jobs: list[AgentJob], out_dir: str | Path,
+               processes: int = 1, group_size: int | None = None, threads: int = 1,
+               resume: bool = True) -> list[GroupResult]:
+    """Train every job, groups spread over ``processes`` worker processes.
+
+    (decision) One process per core with one torch thread each (``threads``): measured by
+    ``navstudy bench train`` (side-by-side row) against one process using every thread.
+    ``processes=1`` runs in this process.
+    """
+    groups = plan_groups(jobs, processes, group_size)
+    tasks = [(config, g, Path(out_dir), resume, threads, f"group {i + 1}/{len(groups)}")
+             for i, g in enumerate(groups)]
+    if processes == 1 or len(groups) == 1:
+        return [_run_group(t) for t in tasks]
+    ctx = mp.get_context("spawn")  # a fresh interpreter: no inherited torch thread pools
+    pool = ctx.Pool(min(processes, len(groups)))
+    try:
+        return pool.map(_run_group, tasks, chunksize=1)
+    finally:  # close + join (not the context manager's terminate): nothing left behind
+        pool.close()
+        pool.join()

@@ -7,25 +7,54 @@ import pytest
 from server.cli import main
 from trainer.bench_train import update_flops
 
+ROW_KEYS = {"agents", "precision", "ours_updates_per_s", "sb3_updates_per_s", "ratio",
+            "peak_gflops", "peak_fraction", "agent_updates_per_s"}
+
 
 def test_update_flops_hand_computed():
-    # obs 2, one hidden layer of 4, batch 1, actor every update:
-    # critic 2 x 2(4*4 + 4*1) = 80; target 2(2*4 + 4*2) + 80 = 112; critic step 3*80 + 112 = 352;
-    # actor step 3 (32 + 40) = 216
-    assert update_flops(2, (4,), 1, 1) == pytest.approx(568.0)
-    # the paper's networks: ~0.4 GFLOP per update
-    assert update_flops(14, (256, 256, 256), 128, 2) / 1e9 == pytest.approx(0.416, abs=0.001)
+    # obs 2, one hidden layer of 4, batch 1, actor every update. Layer costs 2*in*out:
+    # actor 16 + 16 = 32; twin critic 2 x (32 + 8) = 80, Q1 40.
+    # critic step: target 32 + 80, forward 80, weight grads 80, input grads of layer 2: 16
+    #   = 288; actor step: forward 32, weight grads 32, input grads of layer 2: 16, Q1 forward
+    #   40 and input grads 40 = 160.
+    assert update_flops(2, (4,), 1, 1) == pytest.approx(448.0)
+    assert update_flops(2, (4,), 1, 2) == pytest.approx(288.0 + 80.0)
+    # the paper's networks, batch 128, actor every 2nd update: ~0.4 GFLOP
+    assert update_flops(14, (256, 256, 256), 128, 2) / 1e9 == pytest.approx(0.396, abs=0.001)
 
 
 def test_bench_train_json(capsys):
-    assert main(["bench", "train", "--json", "--steps", "3"]) == 0
+    assert main(["bench", "train", "--json", "--steps", "4", "--agents", "1,2"]) == 0
     out = json.loads(capsys.readouterr().out)
-    (row,) = out["rows"]
-    assert set(row) == {"agents", "precision", "ours_updates_per_s", "sb3_updates_per_s",
-                        "ratio", "peak_gflops", "peak_fraction", "agent_updates_per_s"}
-    assert row["agents"] == 1 and row["precision"] == "fp32"
-    assert row["ours_updates_per_s"] > 0 and row["sb3_updates_per_s"] > 0
-    assert row["ratio"] == pytest.approx(row["ours_updates_per_s"] / row["sb3_updates_per_s"],
-                                         rel=0.02)
-    assert out["study_estimate_hours"] > 0 and out["gflop_per_update"] == pytest.approx(0.416,
-                                                                                        abs=1e-3)
+    rows = out["rows"]
+    assert [(r["agents"], r["precision"]) for r in rows] == [
+        (1, "fp32"), (1, "bf16"), (2, "fp32"), (2, "bf16")]
+    for row in rows:
+        assert set(row) == ROW_KEYS
+        assert row["ours_updates_per_s"] > 0 and row["sb3_updates_per_s"] > 0
+        assert row["agent_updates_per_s"] == pytest.approx(
+            row["agents"] * row["ours_updates_per_s"], rel=0.01)
+        assert row["ratio"] == pytest.approx(
+            row["agent_updates_per_s"] / row["sb3_updates_per_s"], rel=0.02)
+        assert row["peak_gflops"] > 0 and 0 < row["peak_fraction"]
+    assert len({r["sb3_updates_per_s"] for r in rows}) == 1  # one SB3 measurement, shared
+    assert out["reference_updates_per_s"] > 0
+    assert set(out["single_agent_fp32_by_threads"]) >= {"1"}
+    assert out["side_by_side"]["processes"] >= 2 and out["side_by_side"]["threads_each"] == 1
+    for shares in out["profile"].values():
+        assert set(shares) == {"matmul", "optimizer_and_polyak", "copies_and_casts",
+                               "elementwise_and_reductions", "python_and_dispatch"}
+        assert all(v >= 0 for v in shares.values()) and shares["matmul"] > 0
+    best = max([r["agent_updates_per_s"] for r in rows]
+               + [out["side_by_side"]["agent_updates_per_s"]])
+    assert out["study"]["agent_updates_per_s"] == pytest.approx(best, rel=1e-3)
+    assert out["study_estimate_hours"] == pytest.approx(48 * 800_000 / best / 3600, rel=0.01)
+
+
+def test_bench_train_refuses_bad_lists(capsys):
+    with pytest.raises(SystemExit):
+        main(["bench", "train", "--agents", "0"])
+    assert "positive" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["bench", "train", "--precisions", "fp16"])
+    assert "fp32 and bf16" in capsys.readouterr().err
