@@ -210,7 +210,8 @@ def _train(args: argparse.Namespace) -> int:
     demos = _collect_demos(args.demos, args.layout)
     print(f"training {args.layout} on {demos.n_demos} demonstrations "
           f"({demos.transitions.size} transitions), preset {args.preset}: {config.epochs} epochs"
-          f" x {config.steps_per_epoch} steps, seed {config.seed}", file=sys.stderr)
+          f" x {config.steps_per_epoch} steps, seed {config.seed}, {config.engine} learner "
+          f"({config.precision})", file=sys.stderr)
     t0 = time.perf_counter()
     start_epoch: list[int] = []
 
@@ -487,6 +488,18 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _workers(text: str) -> int:
+    if text == "auto":
+        return os.cpu_count() or 1
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number or 'auto', got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be 0 or more, got {text}")
+    return value
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="navstudy", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -581,7 +594,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--host", default="127.0.0.1")
     p.add_argument("--port", type=int, default=8000)
     p.add_argument("--scene-port", type=int, default=8080)
-    p.add_argument("--workers", type=int, default=1, help="embedded worker processes (0: none)")
+    p.add_argument("--workers", type=_workers, default=1,
+                   help="embedded worker processes, one torch thread each (0: none; auto: one "
+                        "per core, for a machine that trains)")
     p.add_argument("--demo", action="store_true", help="create the demo study and print logins")
     p.set_defaults(func=_serve)
 

@@ -63,7 +63,10 @@ class TrainConfig:
     # run
     seed: int = 0  # seeds python, numpy and torch
     device: str = "cpu"  # torch device ("cuda" where one exists)
-    threads: int = 0  # torch intra-op threads; 0 = torch's default
+    # torch intra-op threads; 0 = torch's default (every core). (decision, measured by
+    # `navstudy bench train`) A lone training is fastest with every core; trainings side by
+    # side (queue workers, train-many) use one thread per process, one process per core.
+    threads: int = 0
     # learner: "fast" (trainer.stacked: stacked agents, hand-written gradients) or "reference"
     # (trainer.td3bc: autograd); the same algorithm, checkpoints interchangeable
     engine: str = "fast"

@@ -138,3 +138,19 @@ def test_bad_settings_are_refused():
         TrainConfig(engine="reference", precision="bf16")
     with pytest.raises(ValueError, match="3 agents need 3 seeds"):
         StackedTD3BC(D, CFG, agents=3, seeds=[1, 2])
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
+@pytest.mark.parametrize("precision", ["fp32", "bf16"])
+def test_the_same_code_runs_on_cuda(precision):
+    cfg = TrainConfig(hidden=(48, 48, 48), device="cuda", precision=precision)
+    fast = StackedTD3BC(D, cfg, agents=2)
+    cpu = StackedTD3BC(D, TrainConfig(hidden=(48, 48, 48), precision=precision), agents=2)
+    for e in (0, 1):
+        cpu.load_agent_state_dict(e, {k: v for k, v in fast.agent_state_dict(e).items()})
+    for per_agent in batches(2, 4):
+        batch, noise = stack(per_agent)
+        on_gpu = Batch(*(t.cuda() for t in batch[:5]), n_demo=batch.n_demo)
+        got, want = fast.update(on_gpu, noise.cuda()), cpu.update(batch, noise)
+        np.testing.assert_allclose(got["critic_loss"].cpu().numpy(),
+                                   want["critic_loss"].numpy(), rtol=0.05)

@@ -99,3 +99,16 @@ def test_groups_keep_to_one_layout_and_balance(demos):
     assert plan_groups(jobs, processes=1, group_size=2) == [jobs[0::3], jobs[1::3], jobs[2::3]]
     with pytest.raises(ValueError, match="processes"):
         plan_groups(jobs, processes=0)
+
+
+def test_serve_workers_auto_means_one_per_core():
+    import os
+
+    from server.cli import build_parser
+
+    parser = build_parser()
+    assert parser.parse_args(["serve", "--workers", "auto"]).workers == (os.cpu_count() or 1)
+    assert parser.parse_args(["serve"]).workers == 1
+    assert parser.parse_args(["worker"]).threads == 1  # each worker process: one torch thread
+    with pytest.raises(SystemExit):
+        parser.parse_args(["serve", "--workers", "many"])
