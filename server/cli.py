@@ -178,6 +178,21 @@ def _collect_demos(path: str, layout: str, participant: str = "") -> object:
     return DemoSet.from_demos(demos, participant=participant)
 
 
+def _config(args: argparse.Namespace, seed: int | None = None):
+    """The training config of --preset, --set, --epochs (and a seed), or a CLI error."""
+    from trainer.config import preset
+
+    overrides = _overrides(args.set)
+    if args.epochs is not None:
+        overrides["epochs"] = args.epochs
+    if seed is not None:
+        overrides["seed"] = seed
+    try:
+        return preset(args.preset, overrides)
+    except ValueError as err:
+        raise CLIError(str(err)) from None
+
+
 def _overrides(pairs: list[str]) -> dict:
     out = {}
     for pair in pairs:
@@ -195,18 +210,9 @@ def _train(args: argparse.Namespace) -> int:
     import time
 
     from trainer.artifacts import finalize
-    from trainer.config import preset
     from trainer.loop import Trainer
 
-    overrides = _overrides(args.set)
-    if args.epochs is not None:
-        overrides["epochs"] = args.epochs
-    if args.seed is not None:
-        overrides["seed"] = args.seed
-    try:
-        config = preset(args.preset, overrides)
-    except ValueError as err:
-        raise CLIError(str(err)) from None
+    config = _config(args, seed=args.seed)
     demos = _collect_demos(args.demos, args.layout)
     print(f"training {args.layout} on {demos.n_demos} demonstrations "
           f"({demos.transitions.size} transitions), preset {args.preset}: {config.epochs} epochs"
@@ -284,16 +290,9 @@ def _demoset_layout(path: str) -> str:
 def _train_many(args: argparse.Namespace) -> int:
     import time
 
-    from trainer.config import preset
     from trainer.many import plan_groups, train_many
 
-    overrides = _overrides(args.set)
-    if args.epochs is not None:
-        overrides["epochs"] = args.epochs
-    try:
-        config = preset(args.preset, overrides)
-    except ValueError as err:
-        raise CLIError(str(err)) from None
+    config = _config(args)
     if config.engine != "fast":
         raise CLIError("train-many needs engine=fast (agents are updated together)")
     jobs = _many_jobs(args.demos, args.layout, args.seed)
@@ -466,8 +465,7 @@ def _bench_train(args: argparse.Namespace) -> int:
               f"updates/s = {row['agent_updates_per_s']:>7} agent-updates/s; SB3 "
               f"{row['sb3_updates_per_s']} (x{row['ratio']}); {row['peak_fraction']:.0%} of "
               f"{row['peak_gflops']} GFLOP/s")
-    if "side_by_side" in r:
-        sb = r["side_by_side"]
+    for sb in r.get("side_by_side", []):
         print(f"{sb['processes']} processes x 1 thread, E={sb['agents_each']} {sb['precision']}"
               f" each: {sb['agent_updates_per_s']} agent-updates/s together")
     if "single_agent_fp32_by_threads" in r:
@@ -475,8 +473,10 @@ def _bench_train(args: argparse.Namespace) -> int:
             f"{t}: {v}/s" for t, v in r["single_agent_fp32_by_threads"].items()))
     for name, shares in r.get("profile", {}).items():
         print(f"profile {name}: " + ", ".join(f"{k} {v:.0%}" for k, v in shares.items()))
-    print(f"study ({r['study']['policies']} x {r['study']['updates_each']} updates, "
-          f"{r['study']['configuration']}): {r['study_estimate_hours']} h")
+    st = r["study"]
+    print(f"study ({st['policies']} x {st['updates_each']} updates): "
+          f"{r['study_estimate_hours']} h ({st['precision']}, {st['configuration']}); by "
+          "precision: " + ", ".join(f"{p} {h} h" for p, h in st["hours_by_precision"].items()))
     print(f"whole study (48 x 800k updates): {r['study_estimate_hours']} h; {r['note']}")
     return 0
 

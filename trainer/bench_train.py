@@ -208,10 +208,17 @@ def bench_train(steps: int = 300, seed: int = 0, agents: tuple[int, ...] = (1, 8
     out = {"benchmark": "train", "threads": torch.get_num_threads(),
            "gflop_per_update": round(flops / 1e9, 3), "rows": rows,
            "reference_updates_per_s": round(reference_rate(steps, seed), 1)}
-    # the study: best measured agent-updates/s among the rows (and the side-by-side run)
-    best = max(rows, key=lambda r: r["agent_updates_per_s"])
-    best_rate = best["agent_updates_per_s"]
-    best_how = f"one process, {out['threads']} threads, E={best['agents']} {best['precision']}"
+    # the study: per precision, the best measured agent-updates/s among the rows and the
+    # side-by-side runs
+    best: dict[str, tuple[float, str]] = {}
+
+    def consider(precision: str, rate: float, how: str) -> None:
+        if rate > best.get(precision, (0.0, ""))[0]:
+            best[precision] = (rate, how)
+
+    for r in rows:
+        consider(r["precision"], r["agent_updates_per_s"],
+                 f"one process, {out['threads']} threads, E={r['agents']}")
     if extras:
         threads = torch.get_num_threads()
         sweep = {}
@@ -222,18 +229,21 @@ def bench_train(steps: int = 300, seed: int = 0, agents: tuple[int, ...] = (1, 8
         out["single_agent_fp32_by_threads"] = sweep
         procs = os.cpu_count() or 1
         if procs > 1:
-            e_big = max(agents)
-            per = max(1, e_big // procs)
-            p_best = "bf16" if "bf16" in precisions else precisions[0]
-            rate = side_by_side(procs, per, p_best, max(3, steps // per))
-            out["side_by_side"] = {"processes": procs, "threads_each": 1, "agents_each": per,
-                                   "precision": p_best, "agent_updates_per_s": round(rate, 1)}
-            if rate > best_rate:
-                best_rate = rate
-                best_how = f"{procs} processes x 1 thread, E={per} {p_best} each"
+            per = max(1, max(agents) // procs)
+            out["side_by_side"] = []
+            for p in precisions:
+                rate = side_by_side(procs, per, p, max(3, steps // per))
+                out["side_by_side"].append({"processes": procs, "threads_each": 1,
+                                            "agents_each": per, "precision": p,
+                                            "agent_updates_per_s": round(rate, 1)})
+                consider(p, rate, f"{procs} processes x 1 thread, E={per} each")
         out["profile"] = {f"E={e} {p}": profile_update(e, p, max(3, steps // (4 * e)))
                           for e, p in ((1, "fp32"), (max(agents), precisions[-1]))}
+    hours = lambda rate: round(STUDY_POLICIES * STUDY_UPDATES / rate / 3600, 1)  # noqa: E731
+    top = max(best, key=lambda p: best[p][0])
     out["study"] = {"policies": STUDY_POLICIES, "updates_each": STUDY_UPDATES,
-                    "configuration": best_how, "agent_updates_per_s": round(best_rate, 1)}
-    out["study_estimate_hours"] = round(STUDY_POLICIES * STUDY_UPDATES / best_rate / 3600, 1)
+                    "precision": top, "configuration": best[top][1],
+                    "agent_updates_per_s": round(best[top][0], 1),
+                    "hours_by_precision": {p: hours(rate) for p, (rate, _) in best.items()}}
+    out["study_estimate_hours"] = hours(best[top][0])
     return out

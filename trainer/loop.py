@@ -155,8 +155,9 @@ class Trainer:
                                 self.buffer.obs[: self.buffer.size].cpu().numpy()])
         self.agent.fit_normalizer(stats)
 
-    def _explore(self) -> np.ndarray:
-        u = self.agent.act(self.obs)
+    def _explore(self, u: np.ndarray | None = None) -> np.ndarray:
+        """Exploration actions: the policy's (``u``, when already computed) plus noise."""
+        u = self.agent.act(self.obs) if u is None else u
         noise = self.np_rng.normal(0.0, self.config.expl_noise, u.shape)
         return np.clip(u + noise, -1.0, 1.0)
 

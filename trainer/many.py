@@ -175,9 +175,8 @@ class ManyTrainer:
         updates_due = 0
         for _ in range(c.steps_per_epoch // c.num_envs):
             u = learner.act_all(np.stack([t.obs for t in self.trainers])).cpu().numpy()
-            for e, t in enumerate(self.trainers):  # Trainer._explore, agent by agent
-                noise = t.np_rng.normal(0.0, c.expl_noise, u[e].shape)
-                t._step_env(np.clip(u[e] + noise, -1.0, 1.0))
+            for e, t in enumerate(self.trainers):  # each with its own exploration noise
+                t._step_env(t._explore(u[e]))
             updates_due += c.num_envs
             while updates_due >= c.update_every:
                 updates_due -= c.update_every

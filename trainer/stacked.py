@@ -189,6 +189,11 @@ class StackedTD3BC:
         actions, which bf16's 8-bit mantissa would round to ~0.4 % (a Q of 5 to steps of
         0.03); in a 30 k-update run with every layer in bf16 the policy drifted from its
         demonstrations (Frechet 0.21 m vs 0.09 m in fp32).
+
+        Measured (fast preset, corridor x front-curve, seeds 0-2): with this split the
+        fidelity held (Frechet 0.07-0.13 m, own demos nearer than the other persona's in
+        every scenario) but random-start success fell to 82.5-90 % against 92.5-100 % in
+        fp32, below the trainer's 95 % bar; so bf16 stays opt-in and fp32 is the default.
         """
         key = flat.data_ptr()
         if key not in self._views:

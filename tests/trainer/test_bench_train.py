@@ -40,15 +40,23 @@ def test_bench_train_json(capsys):
     assert len({r["sb3_updates_per_s"] for r in rows}) == 1  # one SB3 measurement, shared
     assert out["reference_updates_per_s"] > 0
     assert set(out["single_agent_fp32_by_threads"]) >= {"1"}
-    assert out["side_by_side"]["processes"] >= 2 and out["side_by_side"]["threads_each"] == 1
+    sides = out["side_by_side"]
+    assert [sb["precision"] for sb in sides] == ["fp32", "bf16"]
+    assert all(sb["processes"] >= 2 and sb["threads_each"] == 1 for sb in sides)
     for shares in out["profile"].values():
         assert set(shares) == {"matmul", "optimizer_and_polyak", "copies_and_casts",
                                "elementwise_and_reductions", "python_and_dispatch"}
         assert all(v >= 0 for v in shares.values()) and shares["matmul"] > 0
+    hours = lambda rate: 48 * 800_000 / rate / 3600  # noqa: E731
+    for p in ("fp32", "bf16"):
+        rates = [r["agent_updates_per_s"] for r in rows if r["precision"] == p]
+        rates += [sb["agent_updates_per_s"] for sb in sides if sb["precision"] == p]
+        assert out["study"]["hours_by_precision"][p] == pytest.approx(hours(max(rates)),
+                                                                      rel=0.01, abs=0.06)
     best = max([r["agent_updates_per_s"] for r in rows]
-               + [out["side_by_side"]["agent_updates_per_s"]])
+               + [sb["agent_updates_per_s"] for sb in sides])
     assert out["study"]["agent_updates_per_s"] == pytest.approx(best, rel=1e-3)
-    assert out["study_estimate_hours"] == pytest.approx(48 * 800_000 / best / 3600, rel=0.01)
+    assert out["study_estimate_hours"] == pytest.approx(hours(best), rel=0.01, abs=0.06)
 
 
 def test_bench_train_refuses_bad_lists(capsys):
