@@ -477,7 +477,6 @@ def _bench_train(args: argparse.Namespace) -> int:
     print(f"study ({st['policies']} x {st['updates_each']} updates): "
           f"{r['study_estimate_hours']} h ({st['precision']}, {st['configuration']}); by "
           "precision: " + ", ".join(f"{p} {h} h" for p, h in st["hours_by_precision"].items()))
-    print(f"whole study (48 x 800k updates): {r['study_estimate_hours']} h; {r['note']}")
     return 0
 
 

@@ -126,18 +126,25 @@ def sb3_rate(updates: int, seed: int = 0) -> float:
 
 
 def _side_by_side_child(args) -> float:
-    agents, precision, updates, barrier = args
+    agents, precision, seconds, barrier = args
     torch.set_num_threads(1)
     cfg = TrainConfig(precision=precision)
     learner = StackedTD3BC(OBS_DIM, cfg, agents=agents)
     batch, noise = _synthetic(agents, cfg.batch_demo + cfg.batch_exp, 0)
     for _ in range(3):
         learner.update(batch, noise)
-    barrier.wait()  # time the processes together
-    return _timed(lambda: learner.update(batch, noise), updates, warmup=0)
+    barrier.wait()
+    # every process times the same wall-clock window (a fixed count of updates would let the
+    # faster one finish early and the other run alone, faster, for the rest)
+    t0 = time.perf_counter()
+    n = 0
+    while (now := time.perf_counter()) - t0 < seconds or n == 0:
+        learner.update(batch, noise)
+        n += 1
+    return n / (now - t0)
 
 
-def side_by_side(processes: int, agents: int, precision: str, updates: int) -> float:
+def side_by_side(processes: int, agents: int, precision: str, seconds: float) -> float:
     """Agent-updates/s of ``processes`` 1-thread processes of E = ``agents`` run together."""
     ctx = mp.get_context("spawn")
     with ctx.Manager() as manager:
@@ -145,7 +152,7 @@ def side_by_side(processes: int, agents: int, precision: str, updates: int) -> f
         pool = ctx.Pool(processes)
         try:
             rates = pool.map(_side_by_side_child,
-                             [(agents, precision, updates, barrier)] * processes)
+                             [(agents, precision, seconds, barrier)] * processes)
         finally:
             pool.close()
             pool.join()
@@ -232,7 +239,7 @@ def bench_train(steps: int = 300, seed: int = 0, agents: tuple[int, ...] = (1, 8
             per = max(1, max(agents) // procs)
             out["side_by_side"] = []
             for p in precisions:
-                rate = side_by_side(procs, per, p, max(3, steps // per))
+                rate = side_by_side(procs, per, p, seconds=min(5.0, max(0.5, steps / 60)))
                 out["side_by_side"].append({"processes": procs, "threads_each": 1,
                                             "agents_each": per, "precision": p,
                                             "agent_updates_per_s": round(rate, 1)})

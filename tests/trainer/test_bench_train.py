@@ -66,3 +66,10 @@ def test_bench_train_refuses_bad_lists(capsys):
     with pytest.raises(SystemExit):
         main(["bench", "train", "--precisions", "fp16"])
     assert "fp32 and bf16" in capsys.readouterr().err
+
+
+def test_bench_train_text(capsys):
+    assert main(["bench", "train", "--steps", "3", "--agents", "1", "--precisions", "fp32",
+                 "--no-extras"]) == 0
+    text = capsys.readouterr().out
+    assert "E=  1 fp32:" in text and "SB3" in text and "study (48 x 800000 updates)" in text
