@@ -120,3 +120,18 @@ def test_refuses_what_cannot_be_trained_together(demos, tiny_config, tmp_path):
                     tmp_path)
     with pytest.raises(ValueError, match="no agents"):
         ManyTrainer(config, [], tmp_path)
+
+
+@pytest.mark.parametrize(("first", "then"), [("reference", "fast"), ("fast", "reference")])
+def test_a_checkpoint_resumes_in_the_other_learner(demos, tiny_config, tmp_path, first, then):
+    config = tiny_config(epochs=2, checkpoint_every=1)
+    a = Trainer(config.with_overrides({"engine": first, "epochs": 1}), demos, out_dir=tmp_path)
+    a.train()
+    b = Trainer(config.with_overrides({"engine": then}), demos, out_dir=tmp_path)
+    result = b.train()
+    assert result.status == "finished" and [m.epoch for m in result.metrics] == [1, 2]
+    assert b.agent.updates == 40
+    saved = a.agent.state_dict()["actor"]
+    resumed = b.agent.state_dict()["actor"]
+    assert saved.keys() == resumed.keys()
+    assert any(not torch.equal(saved[k], resumed[k]) for k in saved)  # it went on learning
