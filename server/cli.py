@@ -454,7 +454,8 @@ def _bench_train(args: argparse.Namespace) -> int:
     from trainer.bench_train import bench_train
 
     r = bench_train(steps=args.steps, agents=tuple(args.agents),
-                    precisions=tuple(args.precisions), extras=not args.no_extras)
+                    precisions=tuple(args.precisions), extras=not args.no_extras,
+                    compile=args.compile)
     if args.json:
         print(json.dumps(r, indent=2))
         return 0
@@ -473,6 +474,10 @@ def _bench_train(args: argparse.Namespace) -> int:
             f"{t}: {v}/s" for t, v in r["single_agent_fp32_by_threads"].items()))
     for name, shares in r.get("profile", {}).items():
         print(f"profile {name}: " + ", ".join(f"{k} {v:.0%}" for k, v in shares.items()))
+    if "compiled_single_agent_fp32" in r:
+        c = r["compiled_single_agent_fp32"]
+        print(f"E=1 fp32 under torch.compile: {c['compiled_updates_per_s']}/s after a "
+              f"{c['compile_s']} s compile (eager {c['eager_updates_per_s']}/s)")
     st = r["study"]
     print(f"study ({st['policies']} x {st['updates_each']} updates): "
           f"{r['study_estimate_hours']} h ({st['precision']}, {st['configuration']}); by "
@@ -627,6 +632,8 @@ def build_parser() -> argparse.ArgumentParser:
                    metavar="P,P", help="fp32 and/or bf16 (default both)")
     p.add_argument("--no-extras", action="store_true",
                    help="rows only: no thread sweep, side-by-side processes or profile")
+    p.add_argument("--compile", action="store_true",
+                   help="also time E=1 under torch.compile (cold compile included)")
     p.set_defaults(func=_bench_train)
     return parser
 

@@ -95,6 +95,24 @@ def ours_rate(agents: int, precision: str, updates: int, seed: int = 0) -> float
     return _timed(lambda: learner.update(batch, noise), updates)
 
 
+def compiled_rate(updates: int, seed: int = 0) -> dict[str, float]:
+    """E = 1 fp32 with the kernels under torch.compile: compile seconds (the first updates,
+    cold) and updates/s after, beside eager in the same run."""
+    cfg = TrainConfig(seed=seed)
+    batch, noise = _synthetic(1, cfg.batch_demo + cfg.batch_exp, seed)
+    eager = StackedTD3BC(OBS_DIM, cfg, agents=1)
+    eager_rate = _timed(lambda: eager.update(batch, noise), updates)
+    learner = StackedTD3BC(OBS_DIM, cfg, agents=1)
+    learner.compile()
+    t0 = time.perf_counter()
+    for _ in range(2 * cfg.policy_delay):  # both branches (critic only, critic + actor)
+        learner.update(batch, noise)
+    compile_s = time.perf_counter() - t0
+    return {"compile_s": round(compile_s, 1), "eager_updates_per_s": round(eager_rate, 1),
+            "compiled_updates_per_s": round(_timed(lambda: learner.update(batch, noise),
+                                                   updates), 1)}
+
+
 def reference_rate(updates: int, seed: int = 0) -> float:
     """Updates per second of the reference (autograd) learner."""
     cfg = TrainConfig(seed=seed, engine="reference")
@@ -193,10 +211,12 @@ def profile_update(agents: int, precision: str, updates: int) -> dict[str, float
 
 
 def bench_train(steps: int = 300, seed: int = 0, agents: tuple[int, ...] = (1, 8, 48),
-                precisions: tuple[str, ...] = ("fp32", "bf16"), extras: bool = True) -> dict:
+                precisions: tuple[str, ...] = ("fp32", "bf16"), extras: bool = True,
+                compile: bool = False) -> dict:
     """All rows; ``steps`` timed updates at E = 1 (and of SB3), ``max(3, steps // E)`` above.
 
-    ``extras``: also the thread sweep, the side-by-side processes and the profile.
+    ``extras``: also the thread sweep, the side-by-side processes and the profile;
+    ``compile``: also E = 1 under torch.compile (cold compile included, ~15 s).
     """
     cfg = TrainConfig()
     flops = update_flops(OBS_DIM, cfg.hidden, cfg.batch_demo + cfg.batch_exp, cfg.policy_delay)
@@ -246,6 +266,8 @@ def bench_train(steps: int = 300, seed: int = 0, agents: tuple[int, ...] = (1, 8
                 consider(p, rate, f"{procs} processes x 1 thread, E={per} each")
         out["profile"] = {f"E={e} {p}": profile_update(e, p, max(3, steps // (4 * e)))
                           for e, p in ((1, "fp32"), (max(agents), precisions[-1]))}
+    if compile:
+        out["compiled_single_agent_fp32"] = compiled_rate(steps, seed)
     hours = lambda rate: round(STUDY_POLICIES * STUDY_UPDATES / rate / 3600, 1)  # noqa: E731
     top = max(best, key=lambda p: best[p][0])
     out["study"] = {"policies": STUDY_POLICIES, "updates_each": STUDY_UPDATES,

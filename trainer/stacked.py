@@ -157,6 +157,7 @@ class StackedTD3BC:
                                            fused=fused)
         self.updates = 0
         self.lambda_rl, self.lambda_bc = config.lambda_rl, config.lambda_bc
+        self._fwd, self._bwd = _forward, _backward  # see compile()
         self._views: dict[int, list] = {}
         self._low: dict[int, tuple] = {}
         self._cast_all()
@@ -283,6 +284,16 @@ class StackedTD3BC:
         for group in self.actor_opt.param_groups:
             group["lr"] = self.config.actor_lr_at(epoch)
 
+    def compile(self) -> None:
+        """Run the update's forward and backward kernels under ``torch.compile``.
+
+        (decision) Not used in training: measured with ``navstudy bench train --compile``
+        it was slower than eager here (the update is matmul-bound and inductor adds copies
+        around the in-place gradient writes), after a cold compile of ~13 s.
+        """
+        self._fwd = torch.compile(_forward, dynamic=False)
+        self._bwd = torch.compile(_backward, dynamic=False)
+
     # -- learning ------------------------------------------------------------------------
     @torch.no_grad()
     def update(self, batch: Batch, noise: torch.Tensor) -> dict[str, torch.Tensor]:
@@ -305,20 +316,20 @@ class StackedTD3BC:
 
         # critic targets: r + gamma * (1 - done) * min(Q1', Q2')(s', clip(pi'(s') + eps))
         smooth = (noise * c.policy_noise).clamp_(-c.noise_clip, c.noise_clip)
-        next_u = _forward(self._actor_t_c, next_n.to(cd), keep=False)[0].float()
+        next_u = self._fwd(self._actor_t_c, next_n.to(cd), keep=False)[0].float()
         next_a = (torch.tanh_(next_u) + smooth).clamp_(-1.0, 1.0)
-        tq = _forward(self._critic_t_c, self._critic_in(next_n, next_a).to(cd),
+        tq = self._fwd(self._critic_t_c, self._critic_in(next_n, next_a).to(cd),
                       keep=False)[0].float().view(E, 2, B)
         target = reward + c.gamma * not_done * tq.amin(dim=1)
 
         # critic step: loss = sum over Q1, Q2 of mean_B (Q - target)^2
         critic_c = self._critic_c
-        q, saved = _forward(critic_c, self._critic_in(obs_n, action).to(cd), keep=True)
+        q, saved = self._fwd(critic_c, self._critic_in(obs_n, action).to(cd), keep=True)
         q = q.float().view(E, 2, B)
         err = q - target.unsqueeze(1)
         critic_loss = (err * err).mean(dim=2).sum(dim=1)
         dq = (err * (2.0 / B)).to(cd).view(2 * E, B, 1)
-        _backward(critic_c, saved, dq, grads=self.critic_g)
+        self._bwd(critic_c, saved, dq, grads=self.critic_g)
         self.critic_opt.step()
         self._critic_c = self._cast(self.critic_net, self.critic_flat)
         self.updates += 1
@@ -326,22 +337,22 @@ class StackedTD3BC:
 
         if self.updates % c.policy_delay == 0:
             actor_c = self._actor_c
-            u, a_saved = _forward(actor_c, obs_n.to(cd), keep=True)
+            u, a_saved = self._fwd(actor_c, obs_n.to(cd), keep=True)
             pi = torch.tanh(u.float())
             # Q1 of the just-updated critic: agent e's group 2e, no weight gradients needed
             q1_layers = [(w[0::2], b[0::2]) for w, b in self._critic_c]
             x = torch.cat([obs_n, pi], dim=-1).to(cd)
-            j, q_saved = _forward(q1_layers, x, keep=True)
+            j, q_saved = self._fwd(q1_layers, x, keep=True)
             bc_err = pi[:, :n_demo] - action[:, :n_demo]
             bc = (bc_err * bc_err).sum(dim=-1).mean(dim=1)
             j_mean = j.float().squeeze(-1).mean(dim=1)
             actor_loss = -self.lambda_rl * j_mean + self.lambda_bc * bc
             dj = torch.full_like(j, -self.lambda_rl / B)
-            dx = _backward(q1_layers, q_saved, dj, need_input=True)
+            dx = self._bwd(q1_layers, q_saved, dj, need_input=True)
             dpi = dx[..., -2:].float()
             dpi[:, :n_demo] += bc_err * (2.0 * self.lambda_bc / n_demo)
             du = (dpi * (1.0 - pi * pi)).to(cd)  # tanh'
-            _backward(actor_c, a_saved, du, grads=self.actor_g)
+            self._bwd(actor_c, a_saved, du, grads=self.actor_g)
             self.actor_opt.step()
             self._actor_c = self._cast(self.actor_net, self.actor_flat)
             self.actor_target.lerp_(self.actor_flat, c.tau)

@@ -154,3 +154,16 @@ def test_the_same_code_runs_on_cuda(precision):
         got, want = fast.update(on_gpu, noise.cuda()), cpu.update(batch, noise)
         np.testing.assert_allclose(got["critic_loss"].cpu().numpy(),
                                    want["critic_loss"].numpy(), rtol=0.05)
+
+
+@pytest.mark.filterwarnings("ignore:`torch.jit.script_method` is deprecated:DeprecationWarning")
+def test_compiled_kernels_compute_the_same_update():
+    eager = StackedTD3BC(D, CFG, agents=2, seeds=[0, 1])
+    compiled = StackedTD3BC(D, CFG, agents=2, seeds=[0, 1])
+    compiled.compile()
+    for per_agent in batches(2, 2):  # a critic-only and a critic + actor update
+        want, got = eager.update(*stack(per_agent)), compiled.update(*stack(per_agent))
+        for key in want:
+            np.testing.assert_allclose(got[key].numpy(), want[key].numpy(), rtol=1e-5)
+    for e in (0, 1):
+        assert_states_close(compiled.agent_state_dict(e), eager.agent_state_dict(e), atol=1e-6)
