@@ -135,3 +135,26 @@ def test_a_checkpoint_resumes_in_the_other_learner(demos, tiny_config, tmp_path,
     resumed = b.agent.state_dict()["actor"]
     assert saved.keys() == resumed.keys()
     assert any(not torch.equal(saved[k], resumed[k]) for k in saved)  # it went on learning
+
+
+def test_stacked_batches_draw_each_agent_from_its_own_rows():
+    from trainer.buffers import StackedStorage, stacked_batch
+
+    demo, exp = StackedStorage(2, 50, 3, torch.device("cpu")), StackedStorage(2, 20, 3,
+                                                                              torch.device("cpu"))
+    sizes = torch.tensor([3, 50])
+    for e in (0, 1):
+        demo.obs[e, :, 0] = torch.arange(50) + 1000 * e  # row id, agent id
+        exp.obs[e, :, 0] = torch.arange(20) + 1000 * e + 500
+    gen = torch.Generator().manual_seed(0)
+    seen0, seen1 = set(), set()
+    for _ in range(200):
+        b = stacked_batch(demo, sizes, exp, 10, 8, 4, gen)
+        assert b.obs.shape == (2, 12, 3) and b.n_demo == 8
+        ids = b.obs[..., 0]
+        seen0 |= set(ids[0, :8].int().tolist())
+        seen1 |= set(ids[1, :8].int().tolist())
+        assert set(ids[0, 8:].int().tolist()) <= set(range(500, 510))  # first 10 exp rows
+        assert set(ids[1, 8:].int().tolist()) <= set(range(1500, 1510))
+    assert seen0 == {0, 1, 2}  # agent 0 has 3 demo rows: all drawn, none beyond
+    assert seen1 <= set(range(1000, 1050)) and len(seen1) > 40
