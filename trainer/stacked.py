@@ -304,7 +304,7 @@ class StackedTD3BC:
         tensors ``critic_loss``, ``q_mean`` and, on actor steps, ``actor_loss`` and
         ``bc_loss`` (no host sync).
         """
-        c, E, cd = self.config, self.E, self.cdtype
+        c, E = self.config, self.E
         if batch.obs.dim() == 2:  # one agent's (B, ...) batch
             batch = Batch(*(t.unsqueeze(0) for t in batch[:5]), n_demo=batch.n_demo)
             noise = noise.unsqueeze(0)
@@ -316,19 +316,19 @@ class StackedTD3BC:
 
         # critic targets: r + gamma * (1 - done) * min(Q1', Q2')(s', clip(pi'(s') + eps))
         smooth = (noise * c.policy_noise).clamp_(-c.noise_clip, c.noise_clip)
-        next_u = self._fwd(self._actor_t_c, next_n.to(cd), keep=False)[0].float()
+        next_u = self._fwd(self._actor_t_c, next_n, keep=False)[0].float()
         next_a = (torch.tanh_(next_u) + smooth).clamp_(-1.0, 1.0)
-        tq = self._fwd(self._critic_t_c, self._critic_in(next_n, next_a).to(cd),
+        tq = self._fwd(self._critic_t_c, self._critic_in(next_n, next_a),
                       keep=False)[0].float().view(E, 2, B)
         target = reward + c.gamma * not_done * tq.amin(dim=1)
 
         # critic step: loss = sum over Q1, Q2 of mean_B (Q - target)^2
         critic_c = self._critic_c
-        q, saved = self._fwd(critic_c, self._critic_in(obs_n, action).to(cd), keep=True)
+        q, saved = self._fwd(critic_c, self._critic_in(obs_n, action), keep=True)
         q = q.float().view(E, 2, B)
         err = q - target.unsqueeze(1)
         critic_loss = (err * err).mean(dim=2).sum(dim=1)
-        dq = (err * (2.0 / B)).to(cd).view(2 * E, B, 1)
+        dq = (err * (2.0 / B)).view(2 * E, B, 1)
         self._bwd(critic_c, saved, dq, grads=self.critic_g)
         self.critic_opt.step()
         self._critic_c = self._cast(self.critic_net, self.critic_flat)
@@ -337,11 +337,11 @@ class StackedTD3BC:
 
         if self.updates % c.policy_delay == 0:
             actor_c = self._actor_c
-            u, a_saved = self._fwd(actor_c, obs_n.to(cd), keep=True)
+            u, a_saved = self._fwd(actor_c, obs_n, keep=True)
             pi = torch.tanh(u.float())
             # Q1 of the just-updated critic: agent e's group 2e, no weight gradients needed
             q1_layers = [(w[0::2], b[0::2]) for w, b in self._critic_c]
-            x = torch.cat([obs_n, pi], dim=-1).to(cd)
+            x = torch.cat([obs_n, pi], dim=-1)
             j, q_saved = self._fwd(q1_layers, x, keep=True)
             bc_err = pi[:, :n_demo] - action[:, :n_demo]
             bc = (bc_err * bc_err).sum(dim=-1).mean(dim=1)
@@ -351,7 +351,7 @@ class StackedTD3BC:
             dx = self._bwd(q1_layers, q_saved, dj, need_input=True)
             dpi = dx[..., -2:].float()
             dpi[:, :n_demo] += bc_err * (2.0 * self.lambda_bc / n_demo)
-            du = (dpi * (1.0 - pi * pi)).to(cd)  # tanh'
+            du = dpi * (1.0 - pi * pi)  # tanh'
             self._bwd(actor_c, a_saved, du, grads=self.actor_g)
             self.actor_opt.step()
             self._actor_c = self._cast(self.actor_net, self.actor_flat)
