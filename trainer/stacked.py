@@ -191,10 +191,13 @@ class StackedTD3BC:
         0.03); in a 30 k-update run with every layer in bf16 the policy drifted from its
         demonstrations (Frechet 0.21 m vs 0.09 m in fp32).
 
-        Measured (fast preset, corridor x front-curve, seeds 0-2): with this split the
-        fidelity held (Frechet 0.07-0.13 m, own demos nearer than the other persona's in
-        every scenario) but random-start success fell to 82.5-90 % against 92.5-100 % in
-        fp32, below the trainer's 95 % bar; so bf16 stays opt-in and fp32 is the default.
+        Measured (fast preset, corridor x front-curve, seeds 0-2, train-many): with this
+        split random starts 97.5 / 92.5 / 97.5 % (fp32: 92.5 / 97.5 / 100 %), Frechet to the
+        own demos 0.08 / 0.07 / 0.20 m (fp32: 0.09 / 0.10 / 0.16 m), own demos nearer than the
+        other persona's in every scenario, as in fp32. (An earlier version that also rounded
+        the first layer's inputs and the last layer's output gradients to bf16 fell to
+        82.5-90 % random starts.) (decision) fp32 stays the default: bf16 is validated on one
+        persona x layout only, and end to end it gains ~5 % (the update is not all of a run).
         """
         key = flat.data_ptr()
         if key not in self._views:
