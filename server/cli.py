@@ -504,6 +504,15 @@ def _workers(text: str) -> int:
     return value
 
 
+def _training_args(p: argparse.ArgumentParser) -> None:
+    """The options `train` and `train-many` share (read by :func:`_config`)."""
+    p.add_argument("--preset", default="fast", help="fast or paper (default: %(default)s)")
+    p.add_argument("--epochs", type=_positive_int)
+    p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                   help="override any training config field (repeatable)")
+    p.add_argument("--no-resume", action="store_true", help="ignore existing checkpoints")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="navstudy", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -541,12 +550,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--demos", required=True, help="directory of stroke JSON files or a demo set")
     p.add_argument("--layout", required=True)
     p.add_argument("--out", required=True, help="run directory (resumed if it has a checkpoint)")
-    p.add_argument("--preset", default="fast", help="fast or paper (default: %(default)s)")
-    p.add_argument("--epochs", type=_positive_int)
     p.add_argument("--seed", type=int)
-    p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
-                   help="override any training config field (repeatable)")
-    p.add_argument("--no-resume", action="store_true", help="ignore an existing checkpoint")
+    _training_args(p)
     p.set_defaults(func=_train)
 
     p = sub.add_parser("train-many", help="train many policies together (a whole study)")
@@ -556,18 +561,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="output directory (one run directory each)")
     p.add_argument("--layout", action="append", default=[],
                    help="only this layout (repeatable; default: every layout found)")
-    p.add_argument("--preset", default="fast", help="fast or paper (default: %(default)s)")
-    p.add_argument("--epochs", type=_positive_int)
     p.add_argument("--seed", type=int, default=0,
                    help="seed of the first policy; the i-th (in argument order) gets seed+i")
-    p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
-                   help="override any training config field (repeatable)")
+    _training_args(p)
     p.add_argument("--processes", type=_positive_int, default=os.cpu_count() or 1,
                    help="worker processes, one torch thread each (default: one per core, "
                         "%(default)s)")
     p.add_argument("--group-size", type=_positive_int,
                    help="agents updated together in one process (default: spread evenly)")
-    p.add_argument("--no-resume", action="store_true", help="ignore existing checkpoints")
     p.set_defaults(func=_train_many)
 
     p = sub.add_parser("evaluate", help="generalisation tests and fidelity of a trained policy")

@@ -35,7 +35,7 @@ import numpy as np
 import torch
 
 from trainer.config import TrainConfig
-from trainer.td3bc import Batch, policy_bounds
+from trainer.td3bc import Batch, Normalizer, policy_bounds, scale_action, unscale_action
 
 _DTYPES = {"fp32": torch.float32, "bf16": torch.bfloat16}
 
@@ -145,8 +145,6 @@ class StackedTD3BC:
         self.critic_target = self.critic_flat.clone()
         self.actor = self.actor_net.views(self.actor_flat)
         self.critic = self.critic_net.views(self.critic_flat)
-        self.actor_t = self.actor_net.views(self.actor_target)
-        self.critic_t = self.critic_net.views(self.critic_target)
         self.actor_g = self.actor_net.views(self.actor_grad)
         self.critic_g = self.critic_net.views(self.critic_grad)
         self.mean = torch.zeros(agents, 1, obs_dim, device=self.device)
@@ -209,9 +207,8 @@ class StackedTD3BC:
             first, last = net.offsets[0][1], net.offsets[-1][0]
             first += math.prod(net.shapes[0][1])  # past layer 0's biases
             buf = torch.empty(last - first, dtype=self.cdtype, device=flat.device)
-            low = _Net(net.dims, net.groups)
             views = [full[0]]
-            for (ws, bs), (ow, ob) in zip(low.shapes[1:-1], low.offsets[1:-1], strict=True):
+            for (ws, bs), (ow, ob) in zip(net.shapes[1:-1], net.offsets[1:-1], strict=True):
                 views.append((buf[ow - first:ob - first].view(ws),
                               buf[ob - first:ob - first + math.prod(bs)].view(bs)))
             views.append(full[-1])
@@ -269,18 +266,14 @@ class StackedTD3BC:
         return torch.tanh(h).cpu().numpy()
 
     def scale(self, u) -> np.ndarray:
-        """Actor space [-1, 1]^2 -> physical (v m/s, omega rad/s) within the policy bounds."""
-        u = np.asarray(u, dtype=np.float64)
-        return self.low + (u + 1.0) * 0.5 * (self.high - self.low)
+        return scale_action(u, self.low, self.high)
 
     def unscale(self, a) -> np.ndarray:
-        a = np.asarray(a, dtype=np.float64)
-        return np.clip(2.0 * (a - self.low) / (self.high - self.low) - 1.0, -1.0, 1.0)
+        return unscale_action(a, self.low, self.high)
 
     def fit_normalizer(self, obs: np.ndarray, e: int = 0) -> None:
         """Agent ``e``'s frozen statistics (see ``Normalizer`` in :mod:`trainer.td3bc`)."""
-        self.mean[e, 0] = torch.as_tensor(obs.mean(axis=0), dtype=torch.float32)
-        self.std[e, 0] = torch.as_tensor(np.maximum(obs.std(axis=0), 1e-3), dtype=torch.float32)
+        self.mean[e, 0], self.std[e, 0] = Normalizer.statistics(obs)
 
     def set_schedule(self, epoch: int) -> None:
         self.lambda_rl, self.lambda_bc = self.config.lambdas(epoch)

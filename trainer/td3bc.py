@@ -61,9 +61,16 @@ class Normalizer(nn.Module):
         self.register_buffer("mean", torch.zeros(dim))
         self.register_buffer("std", torch.ones(dim))
 
+    @staticmethod
+    def statistics(obs: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
+        """(mean, std) of ``obs`` per dimension, the std floored at 1e-3."""
+        return (torch.as_tensor(obs.mean(axis=0), dtype=torch.float32),
+                torch.as_tensor(np.maximum(obs.std(axis=0), 1e-3), dtype=torch.float32))
+
     def fit(self, obs: np.ndarray) -> None:
-        self.mean.copy_(torch.as_tensor(obs.mean(axis=0), dtype=torch.float32))
-        self.std.copy_(torch.as_tensor(np.maximum(obs.std(axis=0), 1e-3), dtype=torch.float32))
+        mean, std = self.statistics(obs)
+        self.mean.copy_(mean)
+        self.std.copy_(std)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         return (obs - self.mean) / self.std
@@ -128,6 +135,18 @@ def policy_bounds(config: TrainConfig) -> tuple[np.ndarray, np.ndarray]:
     return np.maximum(low, ACTION_LOW), ACTION_HIGH.copy()
 
 
+def scale_action(u, low: np.ndarray, high: np.ndarray) -> np.ndarray:
+    """Actor space [-1, 1]^2 -> physical (v m/s, omega rad/s) within the policy bounds."""
+    u = np.asarray(u, dtype=np.float64)
+    return low + (u + 1.0) * 0.5 * (high - low)
+
+
+def unscale_action(a, low: np.ndarray, high: np.ndarray) -> np.ndarray:
+    """Physical (v, omega) -> actor space [-1, 1]^2 (clipped to the policy bounds)."""
+    a = np.asarray(a, dtype=np.float64)
+    return np.clip(2.0 * (a - low) / (high - low) - 1.0, -1.0, 1.0)
+
+
 def soft_update(target: nn.Module, source: nn.Module, tau: float) -> None:
     """target <- (1 - tau) target + tau source, in place."""
     with torch.no_grad():
@@ -158,14 +177,10 @@ class TD3BC:
 
     # -- actions -------------------------------------------------------------------------
     def scale(self, u: torch.Tensor | np.ndarray) -> np.ndarray:
-        """Actor space [-1, 1]^2 -> physical (v m/s, omega rad/s) within the policy bounds."""
-        u = np.asarray(u, dtype=np.float64)
-        return self.low + (u + 1.0) * 0.5 * (self.high - self.low)
+        return scale_action(u, self.low, self.high)
 
     def unscale(self, a: np.ndarray) -> np.ndarray:
-        """Physical (v, omega) -> actor space [-1, 1]^2 (clipped to the policy bounds)."""
-        a = np.asarray(a, dtype=np.float64)
-        return np.clip(2.0 * (a - self.low) / (self.high - self.low) - 1.0, -1.0, 1.0)
+        return unscale_action(a, self.low, self.high)
 
     @torch.no_grad()
     def act(self, obs: np.ndarray) -> np.ndarray:
