@@ -98,6 +98,16 @@ class Base(DeclarativeBase):
     metadata = MetaData(naming_convention=NAMING)
     type_annotation_map = {datetime: UTCDateTime(), dict[str, Any]: JSON}
 
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        # Ids are never reused, on any table, in any models module (a reused id once filed a
+        # withdrawn participant's demos under another participant's training job). SQLite
+        # reuses the highest deleted rowid unless the table is AUTOINCREMENT; PostgreSQL's
+        # SERIAL sequences never go back by design.
+        table = getattr(cls, "__table__", None)
+        if table is not None:
+            table.dialect_kwargs["sqlite_autoincrement"] = True
+
 
 class Study(Base):
     __tablename__ = "study"
@@ -272,12 +282,7 @@ class AuditEvent(Base):
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
 
 
-# Ids are never reused, on any table (a reused id once filed a withdrawn participant's demos
-# under another participant's training job). SQLite reuses the highest deleted rowid unless the
-# table is AUTOINCREMENT; PostgreSQL's SERIAL sequences never go back by design.
-for _table in Base.metadata.tables.values():
-    _table.dialect_kwargs["sqlite_autoincrement"] = True
-
 __all__ = ["Base", "Study", "Experimenter", "ApiToken", "Participant", "StudySession",
            "Demonstration", "TrainingJob", "EpochMetric", "Policy", "SurveyResponse",
-           "AuditEvent", "JobStatus", "FINAL_STATUSES", "SessionKind", "utcnow"]
+           "AuditEvent", "JobStatus", "FINAL_STATUSES", "SessionKind", "utcnow", "one_of",
+           "NAMING", "TRAINING_PRESET_DEFAULT", "UTCDateTime"]
