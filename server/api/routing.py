@@ -4,10 +4,29 @@ from __future__ import annotations
 
 import inspect
 from collections.abc import Callable
-from typing import Any
+from typing import Annotated, Any
 
-from fastapi import APIRouter
+from fastapi import APIRouter, Depends, Request
 from fastapi.routing import APIRoute
+from fastapi.security import HTTPAuthorizationCredentials
+
+from server.deps import SessionDep, _bearer
+from server.services import accounts, membership
+
+
+def _study_access(request: Request, db: SessionDep,
+                  creds: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)]) -> None:
+    """Every REST route: an experimenter reaches a study's records only as its member (or an
+    admin); see :mod:`server.services.membership`. Callers without an experimenter token are left
+    to the route's own dependencies (401 anonymous, own data only for a participant)."""
+    exp = accounts.experimenter_for_token(db, creds.credentials) if creds else None
+    route = request.scope.get("route")
+    if exp is not None and route is not None:
+        membership.check_route(db, experimenter=exp, method=request.method, path=route.path,
+                               params=request.path_params)
+
+
+StudyAccess = Depends(_study_access)
 
 
 class DocRoute(APIRoute):
@@ -20,5 +39,6 @@ class DocRoute(APIRoute):
 
 
 def resource_router(prefix: str = "", *, tag: str) -> APIRouter:
-    """The router of one resource: its common path prefix and its OpenAPI tag."""
-    return APIRouter(prefix=prefix, tags=[tag], route_class=DocRoute)
+    """The router of one resource: its common path prefix and its OpenAPI tag; every route
+    checks study membership (:data:`server.deps.StudyAccess`)."""
+    return APIRouter(prefix=prefix, tags=[tag], route_class=DocRoute, dependencies=[StudyAccess])

@@ -5,7 +5,7 @@ from __future__ import annotations
 from server.api.routing import resource_router
 from server.deps import CurrentExperimenter, PrincipalDep, SessionDep, owned
 from server.schemas import DemographicsCreate, DemographicsPublic, StudyCreate, StudyPublic
-from server.services import demographics, studies
+from server.services import demographics, membership, studies
 from study.questionnaires import DEMOGRAPHICS
 
 router = resource_router("/studies", tag="studies")
@@ -14,15 +14,16 @@ router = resource_router("/studies", tag="studies")
 @router.post("", response_model=StudyPublic, status_code=201)
 def create_study(body: StudyCreate, db: SessionDep, who: CurrentExperimenter):
     """Create a study: unique name, 3-5 kept demos per scenario, its jobs' preset (paper)."""
-    return studies.create_study(db, name=body.name, description=body.description,
-                                demos_per_scenario=body.demos_per_scenario,
-                                training_preset=body.training_preset, actor=who.actor)
+    return membership.create_study(db, experimenter=who.experimenter, name=body.name,
+                                   description=body.description,
+                                   demos_per_scenario=body.demos_per_scenario,
+                                   training_preset=body.training_preset)
 
 
 @router.get("", response_model=list[StudyPublic])
-def list_studies(db: SessionDep, _: CurrentExperimenter):
-    """List every study, oldest first."""
-    return studies.list_studies(db)
+def list_studies(db: SessionDep, who: CurrentExperimenter):
+    """List the studies the caller is a member of (an admin: every study), oldest first."""
+    return membership.visible_studies(db, experimenter=who.experimenter)
 
 
 @router.get("/{study_id}", response_model=StudyPublic)

@@ -132,6 +132,7 @@ class Experimenter(Base):
     id: Mapped[int] = mapped_column(primary_key=True)
     username: Mapped[str] = mapped_column(String(100), unique=True)
     password_hash: Mapped[str] = mapped_column(String(300))
+    is_admin: Mapped[bool] = mapped_column(default=False)  # accounts + every study (membership)
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
     tokens: Mapped[list[ApiToken]] = relationship(
         back_populates="experimenter", cascade="all, delete-orphan", passive_deletes=True)
