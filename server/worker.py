@@ -30,6 +30,7 @@ TaskBody = Callable[..., Any]  # body(settings, *args)
 TASKS: dict[str, TaskBody] = {}
 
 TRAIN_JOB = "navstudy.train_job"
+EVALUATION_EPISODES = "navstudy.evaluation_episodes"
 
 
 def task(name: str) -> Callable[[TaskBody], TaskBody]:
@@ -46,6 +47,14 @@ def task(name: str) -> Callable[[TaskBody], TaskBody]:
 def train_job(settings: Settings, job_id: int) -> str:
     """Train one job (the training service claims it, so a duplicate message is harmless)."""
     return run_job(job_id, settings)
+
+
+@task(EVALUATION_EPISODES)
+def evaluation_episodes(settings: Settings, evaluation_id: int) -> str:
+    """Compute and store a prepared evaluation's episodes (those already stored are kept)."""
+    from server.services.evaluation import compute_episodes
+
+    return compute_episodes(settings, evaluation_id)
 
 
 @dataclass(frozen=True)
@@ -88,6 +97,11 @@ def get_huey(settings: Settings) -> Huey:
 def enqueue_job(settings: Settings, job_id: int) -> None:
     """Put a training job on the queue (call after the job row is committed)."""
     get_worker(settings).enqueue(TRAIN_JOB, job_id)
+
+
+def enqueue_evaluation(settings: Settings, evaluation_id: int) -> None:
+    """Queue the episodes of a prepared evaluation (call after its row is committed)."""
+    get_worker(settings).enqueue(EVALUATION_EPISODES, evaluation_id)
 
 
 def recover(settings: Settings) -> list[int]:

@@ -82,3 +82,62 @@ class DemonstrationPlan:
     def demos_done(self, kept: Mapping[Step, int]) -> int:
         """Kept demos that count towards the plan (extra ones of a step do not)."""
         return sum(min(kept.get(s, 0), self.demos_per_scenario) for s in self.steps)
+
+
+# -- the evaluation session (the paper's second appointment) ----------------------------------
+EVALUATION_LAYOUTS = DEMO_LAYOUTS  # the participant watches every layout they demonstrated
+
+
+@dataclass(frozen=True)
+class EvaluationStep:
+    """One step of an evaluation session.
+
+    ``kind`` is ``episode`` (watch one stored episode of ``condition`` in ``layout``'s
+    ``scenario``), ``survey`` (the evaluation questionnaire about ``condition``) or ``final``
+    (the personalisation-importance questionnaire).
+    """
+
+    kind: str
+    condition: str | None = None
+    layout: str | None = None
+    scenario: int | None = None
+    position: int | None = None  # 1, 2, 3: the condition's place in the participant's order
+
+
+@dataclass(frozen=True)
+class EvaluationPlan:
+    """Every step of a participant's evaluation session, in order: for each condition of
+    ``order``, its episode in every ``(layout, scenario)``, then its survey; at the end the
+    personalisation-importance questionnaire. A session's progress is an index into
+    :attr:`steps` (``len(steps)`` = finished), so a reload resumes exactly there.
+    """
+
+    order: tuple[str, ...]
+    layouts: tuple[str, ...] = EVALUATION_LAYOUTS
+    steps: tuple[EvaluationStep, ...] = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        if len(set(self.order)) != len(self.order) or not self.order:
+            raise ProtocolError(f"an evaluation order names each condition once, got "
+                                f"{self.order}")
+        try:
+            pairs = [(name, s.id) for name in self.layouts for s in get_layout(name).scenarios]
+        except LayoutError as err:
+            raise ProtocolError(str(err)) from None
+        steps = []
+        for pos, cond in enumerate(self.order, start=1):
+            steps += [EvaluationStep("episode", cond, lay, sc, pos) for lay, sc in pairs]
+            steps.append(EvaluationStep("survey", cond, position=pos))
+        steps.append(EvaluationStep("final"))
+        object.__setattr__(self, "steps", tuple(steps))
+
+    @property
+    def episodes(self) -> list[EvaluationStep]:
+        """The episode steps (conditions x layouts x scenarios: 24 for the paper's study)."""
+        return [s for s in self.steps if s.kind == "episode"]
+
+    def episodes_per_condition(self) -> int:
+        return len(self.episodes) // len(self.order)
+
+    def episodes_of(self, condition: str) -> list[EvaluationStep]:
+        return [s for s in self.episodes if s.condition == condition]

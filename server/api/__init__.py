@@ -12,6 +12,7 @@ from server.api import (
     auth,
     demonstrations,
     episodes,
+    evaluation,
     layouts,
     participants,
     policies,
@@ -22,7 +23,7 @@ from server.api import (
 )
 
 RESOURCES = (auth, studies, participants, sessions, layouts, surveys, demonstrations, training,
-             policies, episodes, analysis)
+             policies, episodes, analysis, evaluation)
 router = APIRouter(prefix="/api/v1")
 for _resource in RESOURCES:
     router.include_router(_resource.router)

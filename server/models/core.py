@@ -26,7 +26,7 @@ from sqlalchemy import (
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 from sqlalchemy.types import TypeDecorator
 
-from study.conditions import sql_check
+from study.conditions import ORDER_DESIGN_DEFAULT, OrderDesign, sql_check
 from study.protocol import DEMOS_PER_SCENARIO_DEFAULT, demos_per_scenario_sql_check
 
 # A new study trains with the seed paper's method and schedule (trainer.config's ``paper``
@@ -119,12 +119,15 @@ class Study(Base):
     codes_issued: Mapped[int] = mapped_column(Integer, default=0)  # P01.. never reused
     # the trainer preset its jobs use when a job names none (a new study: the paper's schedule)
     training_preset: Mapped[str] = mapped_column(String(20), default=TRAINING_PRESET_DEFAULT)
+    # the evaluation session's order design (study.conditions.OrderDesign); CHECKed in 0006
+    condition_order: Mapped[str] = mapped_column(String(20), default=ORDER_DESIGN_DEFAULT)
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
     participants: Mapped[list[Participant]] = relationship(
         back_populates="study", cascade="all, delete-orphan", passive_deletes=True)
 
     __table_args__ = (CheckConstraint(demos_per_scenario_sql_check("demos_per_scenario"),
-                                      name="demos_per_scenario"),)
+                                      name="demos_per_scenario"),
+                      one_of("condition_order", OrderDesign, name="condition_order"))
 
 
 class Experimenter(Base):

@@ -1,0 +1,195 @@
+"""Preparing and opening a participant's evaluation session over REST, with a real huey
+consumer computing the episodes from real (tiny) trained policies.
+
+- the study's order design: six counterbalanced participants hold every position twice, a fixed
+  study gives SC -> DWA -> Ours to all; the order is recorded at preparation and never changes;
+- preparing or opening before policies exist is a 409 that says so;
+- the queue task stores conditions x layouts x 4 scenarios episodes with their provenance.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import random
+
+import pytest
+
+from server.models import SessionKind, StudySession, SurveyResponse
+from server.services.exports import layout_hash
+from server.worker import get_huey
+from study.conditions import LABELS, carryover_counts, position_counts
+from tests.fixtures.evaluation_policies import install
+from tests.server.conftest import API, Participant, Server
+
+
+def prepare(srv: Server, p: Participant, status: int = 202, **body) -> dict:
+    r = srv.client.post(f"{API}/participants/{p.id}/evaluation", json=body, headers=srv.exp)
+    assert r.status_code == status, r.text
+    return r.json()
+
+
+@pytest.fixture
+def consumer(server: Server):
+    """A real huey consumer (threads) on the test server's queue."""
+    c = get_huey(server.settings).create_consumer(workers=1, worker_type="thread",
+                                                  periodic=False)
+    c.start()
+    yield c
+    c.stop(graceful=True)
+
+
+def wait_ready(srv: Server, p: Participant, timeout: float = 240) -> dict:
+    import time
+
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        ev = srv.client.get(f"{API}/participants/{p.id}/evaluation", headers=srv.exp).json()
+        if ev["status"] != "computing":
+            return ev
+        time.sleep(0.5)
+    raise AssertionError("the evaluation's episodes were not computed in time")
+
+
+def test_six_counterbalanced_participants_hold_every_position_twice(server: Server) -> None:
+    study = server.study()
+    people = [server.participant(study["id"]) for _ in range(6)]
+    for p in people:
+        install(server.settings, p.id, preset="paper")
+    # prepared out of enrolment order: the order follows enrolment, not preparation
+    for p in random.Random(3).sample(people, 6):
+        prepare(server, p)
+    evs = [server.client.get(f"{API}/participants/{p.id}/evaluation",
+                             headers=server.exp).json() for p in people]
+    orders = [tuple(e["order"]) for e in evs]
+    assert [e["rank"] for e in evs] == list(range(6)) and len(set(orders)) == 6
+    assert all(c == [2, 2, 2] for c in position_counts(orders).values())
+    assert set(carryover_counts(orders).values()) == {2}
+    for e in evs:
+        assert e["design"] == "counterbalanced"
+        assert sorted(e["labels"].values()) == list(LABELS)
+        assert set(e["labels"]) == set(e["order"])
+    # recorded, never changed: a second preparation is refused, and so is another design
+    again = prepare(server, people[0], status=409)
+    assert "already prepared" in again["detail"] and "never changes" in again["detail"]
+    r = server.client.put(f"{API}/studies/{study['id']}/condition-order",
+                          json={"condition_order": "fixed"}, headers=server.exp)
+    assert r.status_code == 409 and "6 prepared evaluation(s)" in r.json()["detail"]
+    assert server.client.get(f"{API}/participants/{people[0].id}/evaluation",
+                             headers=server.exp).json()["order"] == evs[0]["order"]
+
+
+def test_a_fixed_study_gives_the_papers_order_to_all(server: Server) -> None:
+    study = server.study()
+    r = server.client.put(f"{API}/studies/{study['id']}/condition-order",
+                          json={"condition_order": "fixed"}, headers=server.exp)
+    assert r.status_code == 200, r.text
+    bad = server.client.put(f"{API}/studies/{study['id']}/condition-order",
+                            json={"condition_order": "latin"}, headers=server.exp)
+    assert bad.status_code == 422 and "condition_order" in bad.json()["detail"]
+    for _ in range(4):
+        p = server.participant(study["id"])
+        install(server.settings, p.id, preset="paper")
+        ev = prepare(server, p)
+        assert ev["order"] == ["social_cost", "dwa", "own_policy"] and ev["design"] == "fixed"
+
+
+def test_before_policies_exist_everything_says_so(server: Server) -> None:
+    study = server.study()
+    p = server.participant(study["id"])
+    r = server.client.post(f"{API}/participants/{p.id}/evaluation/open", headers=server.exp)
+    assert r.status_code == 409 and "not prepared yet" in r.json()["detail"]
+    assert "trained policies" in r.json()["detail"]
+    err = prepare(server, p, status=409)["detail"]
+    assert f"participant {p.code} has no policy yet in layout 'corridor'" in err
+    assert "preset 'paper'" in err
+    # a policy of the wrong preset is no default either
+    install(server.settings, p.id, preset="fast")
+    assert "no policy yet" in prepare(server, p, status=409)["detail"]
+    assert server.client.get(f"{API}/participants/{p.id}/evaluation",
+                             headers=server.exp).status_code == 409
+    # the participant's own token is no experimenter login
+    r = server.client.post(f"{API}/participants/{p.id}/evaluation", json={}, headers=p.headers)
+    assert r.status_code == 403
+    # naming the fast policies explicitly approves them
+    from server.db import session_scope
+    from server.models import Policy
+
+    with session_scope(server.settings.db_url) as db:
+        ids = {pol.layout: pol.id for pol in db.query(Policy).filter_by(participant_id=p.id)}
+    ev = prepare(server, p, policy_ids=ids)
+    assert ev["policy_ids"] == ids and ev["status"] == "computing"
+    r = server.client.post(f"{API}/participants/{p.id}/evaluation/open", headers=server.exp)
+    assert r.status_code == 409 and "still being computed" in r.json()["detail"]
+    other = server.participant(study["id"])
+    r = server.client.post(f"{API}/participants/{other.id}/evaluation",
+                           json={"policy_ids": {"room": ids["room"]}}, headers=server.exp)
+    assert r.status_code == 404 and "not one of participant" in r.json()["detail"]
+
+
+def test_the_queue_task_stores_every_episode_with_provenance(server: Server, consumer) -> None:
+    study = server.study()
+    p = server.participant(study["id"])
+    policy_ids = install(server.settings, p.id, preset="paper")
+    newest = install(server.settings, p.id, preset="paper")  # the default is the newest
+    ev = prepare(server, p, playback_speed=20)
+    assert ev["policy_ids"] == newest != policy_ids
+    ev = wait_ready(server, p)
+    assert ev["status"] == "ready", ev
+    eps = server.client.get(f"{API}/participants/{p.id}/evaluation/episodes",
+                            headers=server.exp).json()
+    assert len(eps) == 24
+    assert {(e["condition"], e["layout"], e["scenario"]) for e in eps} == {
+        (c, lay, k) for c in ev["order"] for lay in ("corridor", "room") for k in range(4)}
+    from server.db import session_scope
+    from server.models import Policy
+
+    for e in eps:
+        assert e["layout_hash"] == layout_hash(e["layout"]) and e["seed"] == 0
+        assert e["outcome"] in ("success", "collision", "timeout") and e["steps"] >= 1
+        assert {"path_length_ratio", "min_human_distance", "path_area"} <= set(e["metrics"])
+        assert len(e["start"]) == 3 and len(e["goal"]) == 2
+        c = e["controller"]
+        if e["condition"] == "own_policy":
+            assert c["policy_id"] == newest[e["layout"]]
+            with session_scope(server.settings.db_url) as db:
+                d = server.settings.data_dir / db.get(Policy, c["policy_id"]).directory
+            assert c["checkpoint_sha256"] == hashlib.sha256(
+                (d / "checkpoint.pt").read_bytes()).hexdigest()
+            assert c["policy_file_sha256"] == hashlib.sha256(
+                (d / "policy.ts").read_bytes()).hexdigest()
+        else:
+            assert c["kind"] == "planner" and c["name"] == e["condition"]
+            assert c["params"]  # every number of the planner
+    # planners reach the goal of every scenario (the baselines issue's bar)
+    assert all(e["outcome"] == "success" for e in eps if e["condition"] != "own_policy")
+    full = server.client.get(f"{API}/participants/{p.id}/evaluation/episodes",
+                             params={"trajectory": "true"}, headers=server.exp).json()
+    assert all(len(e["trajectory"]) == e["steps"] + 1 for e in full)
+    # open it; the participant's own view is blinded
+    r = server.client.post(f"{API}/participants/{p.id}/evaluation/open", headers=server.exp)
+    assert r.status_code == 200 and r.json()["opened"] and r.json()["playback_speed"] == 20
+    mine = server.client.get(f"{API}/participants/{p.id}/evaluation", headers=p.headers).json()
+    assert set(mine) == {"status", "opened", "steps_done", "steps_total", "finished"}
+    assert mine["steps_total"] == 28 and mine["steps_done"] == 0
+
+
+def test_real_robot_questionnaire_entered_by_the_experimenter(server: Server) -> None:
+    study = server.study()
+    p = server.participant(study["id"])
+    answers = {"q1_comfort": 4, "q2_preference_reflected": 5, "q3_natural_transition": 3}
+    bad = server.client.post(f"{API}/participants/{p.id}/real-robot-survey",
+                             json={"answers": {"q1_comfort": 4}}, headers=server.exp)
+    assert bad.status_code == 422 and "missing answer(s)" in bad.json()["detail"]
+    assert server.count(StudySession, participant_id=p.id) == 0  # nothing half-written
+    r = server.client.post(f"{API}/participants/{p.id}/real-robot-survey",
+                           json={"answers": answers}, headers=server.exp)
+    assert r.status_code == 201, r.text
+    assert server.count(SurveyResponse, participant_id=p.id, questionnaire="real_robot",
+                        condition="own_policy", session_id=r.json()["session_id"]) == 3
+    assert server.count(StudySession, participant_id=p.id, kind=SessionKind.REAL_ROBOT) == 1
+    from server.db import session_scope
+    from server.models import AuditEvent
+
+    with session_scope(server.settings.db_url) as db:
+        ev = db.query(AuditEvent).filter_by(action="real_robot.survey").one()
+        assert ev.actor.startswith("experimenter:")
