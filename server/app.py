@@ -2,13 +2,22 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from fastapi import FastAPI
-from fastapi.responses import HTMLResponse
+from fastapi.responses import HTMLResponse, JSONResponse
+from fastapi.staticfiles import StaticFiles
+from starlette.concurrency import run_in_threadpool
 
 from server.api import router
 from server.errors import install_handlers
+from server.guards import RequestGuard
 from server.migrate import upgrade
+from server.openapi import HEALTH_RESPONSES, document_errors
+from server.services import health
 from server.settings import Settings, get_settings
+
+STATIC = Path(__file__).resolve().parent / "static"
 
 
 def create_app(settings: Settings | None = None, *, migrate: bool = True) -> FastAPI:
@@ -17,12 +26,15 @@ def create_app(settings: Settings | None = None, *, migrate: bool = True) -> Fas
     settings.data_dir.mkdir(parents=True, exist_ok=True)
     if migrate:
         upgrade(settings.db_url)
-    app = FastAPI(title="navstudy", version="0.1.0",
+    # /docs and /redoc are our own pages on vendored assets (they work offline)
+    app = FastAPI(title="navstudy", version="0.1.0", docs_url=None, redoc_url=None,
                   description="Personalised robot-navigation user studies: studies, "
                               "participants, demonstrations, training, policies, surveys.")
     app.state.settings = settings
     install_handlers(app)
     app.include_router(router)
+    app.add_middleware(RequestGuard, settings=settings)
+    app.mount("/static", StaticFiles(directory=STATIC), name="static")
 
     @app.get("/", response_class=HTMLResponse, include_in_schema=False)
     def dashboard() -> str:
@@ -31,8 +43,32 @@ def create_app(settings: Settings | None = None, *, migrate: bool = True) -> Fas
                 "<p>Experimenter API: <a href='/docs'>/docs</a> (log in with "
                 "POST /api/v1/auth/login).</p>")
 
-    @app.get("/healthz", include_in_schema=False)
-    def healthz() -> dict:
-        return {"ok": True}
+    @app.get("/docs", response_class=HTMLResponse, include_in_schema=False)
+    def docs() -> str:
+        return ("<!doctype html><html><head><meta charset='utf-8'><title>navstudy API</title>"
+                "<link rel='stylesheet' href='/static/swagger-ui/swagger-ui.css'></head><body>"
+                "<div id='swagger-ui'></div>"
+                "<script src='/static/swagger-ui/swagger-ui-bundle.js'></script>"
+                "<script src='/static/docs-init.js'></script></body></html>")
 
+    @app.get("/redoc", response_class=HTMLResponse, include_in_schema=False)
+    def redoc() -> str:
+        return ("<!doctype html><html><head><meta charset='utf-8'><title>navstudy API</title>"
+                "</head><body><div id='redoc'></div>"
+                "<script src='/static/redoc/redoc.standalone.js'></script>"
+                "<script src='/static/redoc-init.js'></script></body></html>")
+
+    @app.get("/healthz", tags=["health"], responses=HEALTH_RESPONSES)
+    async def healthz() -> JSONResponse:
+        """Liveness: 503 only when the database file was deleted or replaced under the server."""
+        report = await run_in_threadpool(health.liveness, settings)
+        return JSONResponse(report, status_code=200 if report["ok"] else 503)
+
+    @app.get("/readyz", tags=["health"], responses=HEALTH_RESPONSES)
+    async def readyz() -> JSONResponse:
+        """Readiness: the database takes a write, the queue answers, the disk has room."""
+        report = await run_in_threadpool(health.readiness, settings)
+        return JSONResponse(report, status_code=200 if report["ok"] else 503)
+
+    document_errors(app)
     return app

@@ -13,7 +13,7 @@ from sqlalchemy.orm import Session
 from server.db import session_factory
 from server.errors import Forbidden, NotAuthenticated
 from server.models import Experimenter, Participant
-from server.services import accounts, participants
+from server.services import accounts
 from server.settings import Settings
 
 
@@ -60,17 +60,22 @@ class Principal:
             self.participant is not None and self.participant.id == participant_id)
 
 
-def _principal(db: SessionDep, creds: Annotated[HTTPAuthorizationCredentials | None,
-                                                 Depends(_bearer)]) -> Principal:
+MISSING_TOKEN = "missing bearer token (Authorization: Bearer <token>)"
+INVALID_TOKEN = "invalid or expired token"  # revoked tokens included
+
+
+def _principal(db: SessionDep, settings: SettingsDep,
+               creds: Annotated[HTTPAuthorizationCredentials | None,
+                                Depends(_bearer)]) -> Principal:
+    # (server.guards has already refused a bad token before any request body was read)
     if creds is None or not creds.credentials:
-        raise NotAuthenticated("missing bearer token (Authorization: Bearer <token>)")
-    exp = accounts.experimenter_for_token(db, creds.credentials)
-    if exp is not None:
-        return Principal(experimenter=exp)
-    participant = participants.participant_for_token(db, creds.credentials)
-    if participant is not None:
-        return Principal(participant=participant)
-    raise NotAuthenticated("invalid or expired token")
+        raise NotAuthenticated(MISSING_TOKEN)
+    who = accounts.principal_for_token(db, creds.credentials, settings)
+    if isinstance(who, Experimenter):
+        return Principal(experimenter=who)
+    if isinstance(who, Participant):
+        return Principal(participant=who)
+    raise NotAuthenticated(INVALID_TOKEN)
 
 
 PrincipalDep = Annotated[Principal, Depends(_principal)]

@@ -7,15 +7,25 @@ it changes something, so "saved" is never said before the data is in the databas
 
 from __future__ import annotations
 
+import math
 import re
-from datetime import timedelta
+from datetime import datetime, timedelta
 
-from sqlalchemy import select
+from sqlalchemy import delete, select
 from sqlalchemy.orm import Session
 
-from server.errors import Conflict, Invalid, NotAuthenticated
-from server.models import ApiToken, Experimenter, utcnow
+from server.errors import (
+    Conflict,
+    Forbidden,
+    Invalid,
+    NotAuthenticated,
+    NotFound,
+    TooManyRequests,
+)
+from server.models import ApiToken, Experimenter, Participant, Study, utcnow
+from server.models.hardening_auth import InviteLifetime, LoginFailure
 from server.security import hash_password, new_token, token_hash, verify_password
+from server.services import participants
 from server.services.audit import audit
 from server.settings import Settings
 
@@ -37,11 +47,51 @@ def create_experimenter(db: Session, *, username: str, password: str) -> Experim
     return exp
 
 
-def login(db: Session, *, username: str, password: str, settings: Settings) -> str:
-    """Check the password and return a new bearer token (stored hashed, expiring)."""
+# An unknown username costs the same scrypt work as a wrong password, so the answer time does
+# not tell whether an account exists (one hash of a random password, made once per process).
+_NO_ACCOUNT_HASH = hash_password(new_token())
+
+
+def _key(kind: str, value: str) -> str:
+    return token_hash(f"{kind}:{value}")
+
+
+def _throttle(db: Session, keys: list[tuple[str, int]], settings: Settings) -> None:
+    """429 when any key has its limit of failures within the window (the oldest must age out).
+
+    (decision) A locked username also refuses its correct password until the window passes:
+    otherwise guessing goes on at full speed. The window is short (10 minutes by default), so a
+    locked-out experimenter waits minutes, not hours.
+    """
+    since = utcnow() - timedelta(seconds=settings.login_window_s)
+    for key, limit in keys:
+        times = db.scalars(select(LoginFailure.at).where(
+            LoginFailure.key_hash == key, LoginFailure.at > since)
+            .order_by(LoginFailure.at.desc()).limit(limit)).all()
+        if len(times) >= limit:
+            wait = (times[-1] - since).total_seconds()
+            raise TooManyRequests(f"too many failed logins; try again in {math.ceil(wait)} s",
+                                  retry_after_s=wait)
+
+
+def login(db: Session, *, username: str, password: str, settings: Settings,
+          client: str = "unknown") -> str:
+    """Check the password and return a new bearer token (stored hashed, expiring).
+
+    Failures are throttled per username and per client address (429 with Retry-After).
+    """
+    user_key, client_key = _key("user", username), _key("client", client)
+    _throttle(db, [(user_key, settings.login_max_failures_user),
+                   (client_key, settings.login_max_failures_client)], settings)
     exp = db.scalar(select(Experimenter).where(Experimenter.username == username))
-    if exp is None or not verify_password(password, exp.password_hash):
+    ok = verify_password(password, exp.password_hash if exp else _NO_ACCOUNT_HASH)
+    if exp is None or not ok:
+        db.add_all([LoginFailure(key_hash=user_key), LoginFailure(key_hash=client_key)])
+        db.execute(delete(LoginFailure).where(  # old failures count no more
+            LoginFailure.at < utcnow() - timedelta(seconds=settings.login_window_s)))
+        db.commit()
         raise NotAuthenticated("wrong username or password")
+    db.execute(delete(LoginFailure).where(LoginFailure.key_hash == user_key))
     token = new_token()
     db.add(ApiToken(experimenter_id=exp.id, token_hash=token_hash(token),
                     expires_at=utcnow() + timedelta(hours=settings.token_ttl_hours)))
@@ -52,7 +102,72 @@ def login(db: Session, *, username: str, password: str, settings: Settings) -> s
 
 
 def experimenter_for_token(db: Session, token: str) -> Experimenter | None:
+    """The experimenter of a live token. A token without an expiry is not live: every
+    experimenter token expires (rows from before that rule included)."""
     row = db.scalar(select(ApiToken).where(ApiToken.token_hash == token_hash(token)))
-    if row is None or (row.expires_at is not None and row.expires_at < utcnow()):
+    if row is None or row.expires_at is None or row.expires_at < utcnow():
         return None
     return db.get(Experimenter, row.experimenter_id)
+
+
+def logout(db: Session, *, token: str) -> None:
+    """Revoke this one token (the caller's own)."""
+    row = db.scalar(select(ApiToken).where(ApiToken.token_hash == token_hash(token)))
+    if row is not None:
+        db.delete(row)
+        audit(db, actor=f"experimenter:{row.experimenter_id}", action="auth.logout",
+              record_type="experimenter", record_id=row.experimenter_id)
+        db.commit()
+
+
+def revoke_tokens(db: Session, *, admin: Experimenter, username: str) -> int:
+    """An admin revokes every token of ``username``; returns how many there were."""
+    if not getattr(admin, "is_admin", False):
+        raise Forbidden("revoking another account's tokens needs an admin account")
+    exp = db.scalar(select(Experimenter).where(Experimenter.username == username))
+    if exp is None:
+        raise NotFound(f"no experimenter {username!r}")
+    n = db.execute(delete(ApiToken).where(ApiToken.experimenter_id == exp.id)).rowcount
+    audit(db, actor=f"experimenter:{admin.id}", action="auth.revoke",
+          record_type="experimenter", record_id=exp.id)
+    db.commit()
+    return n
+
+
+def invite_lifetime_days(db: Session, *, study_id: int, settings: Settings) -> float:
+    row = db.scalar(select(InviteLifetime).where(InviteLifetime.study_id == study_id))
+    return row.days if row is not None else settings.invite_ttl_days
+
+
+def set_invite_lifetime(db: Session, *, study: Study, days: float, actor: str) -> float:
+    """Set how long the study's invite links live, counted from each participant's creation."""
+    row = db.scalar(select(InviteLifetime).where(InviteLifetime.study_id == study.id))
+    if row is None:
+        row = InviteLifetime(study_id=study.id, days=days)
+        db.add(row)
+    row.days = days
+    audit(db, actor=actor, action="study.invite_lifetime", record_type="study",
+          record_id=study.id)
+    db.commit()
+    return days
+
+
+def invite_expires_at(db: Session, *, participant: Participant, settings: Settings) -> datetime:
+    """(decision) An invite lives from the participant's creation for the study's lifetime, so
+    one link serves the demonstration and the evaluation appointments; a new link (a new token)
+    does not extend it."""
+    days = invite_lifetime_days(db, study_id=participant.study_id, settings=settings)
+    return participant.created_at + timedelta(days=days)
+
+
+def principal_for_token(db: Session, token: str, settings: Settings
+                        ) -> Experimenter | Participant | None:
+    """Whoever a live token belongs to: an experimenter, a participant, or None."""
+    exp = experimenter_for_token(db, token)
+    if exp is not None:
+        return exp
+    participant = participants.participant_for_token(db, token)
+    if participant is None or invite_expires_at(
+            db, participant=participant, settings=settings) < utcnow():
+        return None
+    return participant

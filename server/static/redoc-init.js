@@ -1,0 +1,2 @@
+// Starts ReDoc on /redoc from the vendored standalone bundle (no inline script: the CSP forbids it).
+Redoc.init("/openapi.json", {}, document.getElementById("redoc"));
