@@ -9,14 +9,21 @@ A layout is a JSON file in ``sim/layouts/`` (or any path) with:
   with ``human: [x, y, yaw]``, ``robot_start: [x, y, yaw]`` and ``goal: [x, y]``.
 
 A new environment is a new data file; it is validated on load and a bad file raises
-:class:`LayoutError` naming the file and what is wrong.
+:class:`LayoutError` naming the file and the field. Files in the directories listed in
+``NAVSTUDY_LAYOUT_DIR`` (``os.pathsep``-separated) appear beside the shipped ones everywhere
+(env, CLI, API, scene) with no code change. Every layout has a :attr:`Layout.content_hash`, stored
+with the demonstrations and policies made in it, so that a changed file is never mixed with the
+old one.
 """
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
+import os
 from dataclasses import dataclass
-from functools import cache
+from functools import cache, cached_property
 from pathlib import Path
 from typing import Literal
 
@@ -26,6 +33,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 from sim.files import read_json_file
 
 LAYOUT_DIR = Path(__file__).parent / "layouts"
+LAYOUT_DIR_ENV = "NAVSTUDY_LAYOUT_DIR"
 
 Vec2 = tuple[float, float]
 Pose = tuple[float, float, float]
@@ -125,6 +133,13 @@ class Layout:
     box_height: np.ndarray
     scenarios: tuple[Scenario, ...]
 
+    @cached_property
+    def content_hash(self) -> str:
+        """SHA-256 of the canonical JSON of :meth:`to_dict` (walls, bounds, scenarios): two
+        files describe the same world exactly when their hashes are equal."""
+        text = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(text.encode()).hexdigest()
+
     @property
     def n_obstacles(self) -> int:
         return len(self.obstacle_names)
@@ -217,17 +232,55 @@ def load_layout_file(path: str | Path) -> Layout:
     return layout
 
 
+def layout_dirs() -> list[Path]:
+    """Where layouts are looked up: the shipped directory, then ``NAVSTUDY_LAYOUT_DIR``'s."""
+    extra = [Path(p) for p in os.environ.get(LAYOUT_DIR_ENV, "").split(os.pathsep) if p]
+    for d in extra:
+        if not d.is_dir():
+            raise LayoutError(f"{LAYOUT_DIR_ENV} names {d}, which is not a directory")
+    return [LAYOUT_DIR, *extra]
+
+
+def layout_files() -> dict[str, Path]:
+    """Every available layout's file, by name.
+
+    Decision: a file in ``NAVSTUDY_LAYOUT_DIR`` may not reuse a name already taken (a shipped
+    layout or one in an earlier directory): it would silently change the world of every study
+    that uses the name. It is refused with both paths in the message.
+    """
+    found: dict[str, Path] = {}
+    for d in layout_dirs():
+        for path in sorted(d.glob("*.json")):
+            if path.stem in found:
+                raise LayoutError(f"layout {path.stem!r} is defined twice: {found[path.stem]} "
+                                  f"and {path}; rename one of them")
+            found[path.stem] = path
+    return found
+
+
 def layout_names() -> list[str]:
-    """Names of the layouts shipped in ``sim/layouts``."""
-    return sorted(p.stem for p in LAYOUT_DIR.glob("*.json"))
+    """Names of the available layouts (shipped, and in ``NAVSTUDY_LAYOUT_DIR``)."""
+    return sorted(layout_files())
+
+
+def get_layout(name: str) -> Layout:
+    """Return an available layout by name (cached per file version), or raise
+    :class:`LayoutError`."""
+    files = layout_files()
+    if not isinstance(name, str) or name not in files:
+        raise LayoutError(f"unknown layout {name!r}; available: {', '.join(sorted(files))}")
+    path = files[name]
+    return _load_cached(str(path), path.stat().st_mtime_ns)
 
 
 @cache
-def get_layout(name: str) -> Layout:
-    """Return a shipped layout by name (cached), or raise :class:`LayoutError`."""
-    if not isinstance(name, str) or name not in layout_names():
-        raise LayoutError(f"unknown layout {name!r}; available: {', '.join(layout_names())}")
-    return load_layout_file(LAYOUT_DIR / f"{name}.json")
+def _load_cached(path: str, mtime_ns: int) -> Layout:
+    return load_layout_file(path)
+
+
+def layout_hash(layout: str | Layout) -> str:
+    """The content hash of a layout name or :class:`Layout`."""
+    return resolve_layout(layout).content_hash
 
 
 def resolve_layout(layout: str | Layout) -> Layout:

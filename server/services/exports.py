@@ -13,9 +13,7 @@ yet: :data:`study.tables.NOT_RECORDED`).
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import io
-import json
 import os
 import shutil
 import tempfile
@@ -155,11 +153,10 @@ def write_csv_tables(db: Session, *, study_id: int, out: Path) -> list[Path]:
 
 # -- Minari -------------------------------------------------------------------------------------
 def layout_hash(layout: str) -> str:
-    """SHA-256 of the layout's canonical JSON (what the walls, bounds and scenarios are)."""
-    from sim.layout import get_layout
+    """The layout's content hash (:attr:`sim.layout.Layout.content_hash`)."""
+    from sim.layout import layout_hash as _layout_hash
 
-    text = json.dumps(get_layout(layout).to_dict(), sort_keys=True, separators=(",", ":"))
-    return hashlib.sha256(text.encode()).hexdigest()
+    return _layout_hash(layout)
 
 
 def dataset_id(study_id: int, layout: str) -> str:
