@@ -13,7 +13,7 @@ from sqlalchemy import select
 from demos.personas import PERSONAS, persona_strokes
 from server.db import session_scope
 from server.models import Experimenter, Study
-from server.services import accounts, demos, participants, studies
+from server.services import accounts, demos, membership, participants, studies
 from server.settings import Settings
 from sim.files import atomic_write
 
@@ -40,6 +40,8 @@ def seed_sample(settings: Settings) -> dict:
 
             exp.password_hash = hash_password(password)
             db.commit()
+        # the newcomer's account runs the sample study and may add colleagues (membership)
+        membership.set_admin(db, username=SAMPLE_USER, admin=True)
         study = db.scalar(select(Study).where(Study.name == SAMPLE_STUDY))
         fresh = study is None
         if fresh:
