@@ -10,9 +10,9 @@ STAMP := $(VENV)/.navstudy-installed
 # pip resolve torch through the project would fetch a multi-GB CUDA build instead.
 TORCH := torch==2.13.0
 
-.PHONY: test run lint setup clean chromium
+.PHONY: test run lint setup clean chromium services
 
-setup: $(STAMP) chromium
+setup: $(STAMP) chromium services
 
 # Debian's chromium for the browser tests (Playwright drives it; it never downloads a browser).
 # Installed with apt when running as root; elsewhere the browser tests skip with a reason.
@@ -21,6 +21,18 @@ chromium:
 		if [ "$$(id -u)" = 0 ]; then \
 			apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium; \
 		else echo "note: /usr/bin/chromium missing and not root: browser tests will skip"; fi; }
+
+# Debian's PostgreSQL, redis-server and docker-compose for the scale-out tests (a throwaway
+# cluster and a redis-server per test session; `docker-compose config` validates the compose
+# file). Installed with apt when running as root; elsewhere those tests skip with a reason.
+SERVICES_MISSING = $(shell ls /usr/lib/postgresql/*/bin/initdb >/dev/null 2>&1 || echo postgresql; \
+	command -v redis-server >/dev/null || echo redis-server; \
+	command -v docker-compose >/dev/null || echo docker-compose)
+services:
+	@test -z "$(strip $(SERVICES_MISSING))" || { \
+		if [ "$$(id -u)" = 0 ]; then \
+			apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $(SERVICES_MISSING); \
+		else echo "note: $(SERVICES_MISSING) missing and not root: their tests will skip"; fi; }
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -32,7 +44,7 @@ $(STAMP): pyproject.toml
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
 
-test: lint chromium
+test: lint chromium services
 	$(PY) -m pytest
 
 # The platform on SQLite in ./var: API + dashboard on 127.0.0.1:8000, one embedded worker, and a
