@@ -48,9 +48,10 @@ test: lint chromium services
 	$(PY) -m pytest
 
 # The platform on SQLite in ./var: API + dashboard on 127.0.0.1:8000, one embedded worker, and a
-# ready sample study (its experimenter login and invite links are printed).
+# ready sample study (its experimenter login and invite links are printed). --create-db: the
+# first run creates ./var/navstudy.db; without it a missing database is refused.
 run: $(STAMP)
-	$(VENV)/bin/navstudy serve --sample --host 127.0.0.1 --port 8000 --workers 1
+	$(VENV)/bin/navstudy serve --sample --create-db --host 127.0.0.1 --port 8000 --workers 1
 
 clean:
 	rm -rf $(VENV) var .pytest_cache .ruff_cache

@@ -31,6 +31,7 @@ from starlette.datastructures import Headers
 from demos.processing import MAX_POINTS
 from server.db import session_factory
 from server.deps import INVALID_TOKEN, MISSING_TOKEN
+from server.errors import AppError
 from server.services import accounts
 from server.settings import Settings
 
@@ -108,7 +109,11 @@ class RequestGuard:
             await self.app(scope, receive, send)
             return
         if (method, path.rstrip("/")) not in PUBLIC_BODY_ROUTES:  # anonymous: 401 first
-            refusal = await run_in_threadpool(self._token_refusal, _bearer(headers))
+            try:
+                refusal = await run_in_threadpool(self._token_refusal, _bearer(headers))
+            except AppError as err:  # the database is gone: the same 503 as the routes give
+                await _reply(send, err.status_code, err.message)
+                return
             if refusal is not None:
                 await _reply(send, 401, refusal, {"WWW-Authenticate": "Bearer"})
                 return

@@ -13,8 +13,10 @@ import sys
 import threading
 
 import uvicorn
+from sqlalchemy import inspect
 
 from server.app import create_app
+from server.db import get_engine, sqlite_file
 from server.migrate import upgrade
 from server.scene import ScenePortError, SceneServer
 from server.settings import get_settings
@@ -78,10 +80,42 @@ class WorkerPool:
                 p.wait()
 
 
+class MissingDatabase(RuntimeError):
+    """The database to serve is not there (or is not a navstudy database)."""
+
+
+def require_database(url: str, *, create: bool) -> None:
+    """Refuse a missing or replaced database unless ``create`` says to make a new one.
+
+    A data directory that vanished (deleted, unmounted, a wrong path) must not silently become
+    a new empty database: every acknowledged demonstration and answer would be gone without a
+    word. "Replaced" is a database file without navstudy's migration table (an empty or
+    foreign file in its place).
+    """
+    if create:
+        return
+    hint = "pass --create-db (or set NAVSTUDY_CREATE_DB=1) to create a new, empty one"
+    path = sqlite_file(url)
+    if path is not None and not os.path.exists(path):
+        raise MissingDatabase(f"no database at {path}: is the data directory the right one? "
+                              f"To start a new study database, {hint}")
+    if "alembic_version" not in inspect(get_engine(url)).get_table_names():
+        raise MissingDatabase(f"the database at {path or url} is not a navstudy database (no "
+                              f"migration history): it was replaced or never created; {hint}")
+
+
 def serve(*, host: str, port: int, scene_port: int, workers: int, sample: bool,
-          scene_host: str = "127.0.0.1") -> int:
-    """Run the API (``host:port``) and the participant scene (``scene_host:scene_port``)."""
+          scene_host: str = "127.0.0.1", create_db: bool = False) -> int:
+    """Run the API (``host:port``) and the participant scene (``scene_host:scene_port``).
+
+    A missing database is refused unless ``create_db`` (or ``NAVSTUDY_CREATE_DB``) is set.
+    """
     settings = get_settings()
+    try:
+        require_database(settings.db_url, create=create_db or settings.create_db)
+    except MissingDatabase as err:
+        print(f"navstudy serve: {err}", file=sys.stderr, flush=True)
+        return 1
     default_scene = settings.scene_url == "http://127.0.0.1:8080"
     if default_scene and (scene_port != 8080 or scene_host != "127.0.0.1"):
         settings = settings.model_copy(

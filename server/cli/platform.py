@@ -88,6 +88,9 @@ def serve(
     sample: Annotated[bool, typer.Option(
         "--sample", help="create the sample study for newcomers and print its logins")] = False,
     demo: Annotated[bool, typer.Option("--demo", hidden=True)] = False,
+    create_db: Annotated[bool, typer.Option(
+        "--create-db", help="create the database if it is missing (otherwise a missing "
+                            "database is refused: it may be a deleted data directory)")] = False,
 ) -> None:
     """API + dashboard + embedded workers + the participant scene."""
     from server.serve import serve as run
@@ -96,7 +99,7 @@ def serve(
     if demo:
         deprecated("serve --demo", "serve --sample")
     raise typer.Exit(run(host=host, port=port, scene_port=scene_port, workers=n,
-                         sample=sample or demo))
+                         sample=sample or demo, create_db=create_db))
 
 
 @bench_app.command("api")

@@ -140,7 +140,8 @@ class Server(Proc):
         self.base = f"http://127.0.0.1:{self.port}"
         self.url = f"{self.base}/api/v1"
         super().__init__(name, ["serve", "--port", str(self.port), "--scene-port",
-                                str(self.scene_port), "--workers", str(workers)], data_dir)
+                                str(self.scene_port), "--workers", str(workers),
+                                "--create-db"], data_dir)  # a fresh data dir: a new database
 
     def healthy(self) -> bool:
         try:
