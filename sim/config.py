@@ -30,6 +30,12 @@ class NavConfig:
     robot_spawn_clearance: float = 0.25
     min_start_human_gap: float = 0.3  # (decision) m, free gap between robot and human at start
     min_goal_distance: float = 1.0  # (decision) m, random goals are at least this far away
+    # (decision) acceleration limits, off by default: the paper's executions ran in PyBullet
+    # physics, navstudy's kinematics reach a commanded (v, omega) within one step. When set,
+    # every controller alike (policies, planners, demo executions) is limited through
+    # NavWorld.step; docs/decisions/simulator-dynamics.md says what this does and does not model.
+    max_linear_accel: float | None = None  # m/s^2
+    max_angular_accel: float | None = None  # rad/s^2
 
     def __post_init__(self) -> None:
         if self.max_steps < 1:
@@ -39,6 +45,10 @@ class NavConfig:
         for name in ("human_radius", "goal_radius"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+        for name in ("max_linear_accel", "max_angular_accel"):
+            value = getattr(self, name)
+            if value is not None and not (0.0 < value < float("inf")):
+                raise ValueError(f"{name} must be a positive finite number or None, got {value}")
 
     def to_dict(self) -> dict:
         return asdict(self)

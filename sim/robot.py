@@ -1,7 +1,9 @@
 """Turtlebot 2 differential-drive kinematics at the study's control frequency.
 
-Numbers from the seed paper (Section "Simulation"): disc radius 0.176 m, wheel radius
-K = 0.035 m, wheel separation L = 0.23 m, v = K/2 (u_r + u_l), omega = K/L (u_r - u_l), 5 Hz.
+The seed paper gives the robot (a Turtlebot 2), the kinematic model v = K/2 (u_r + u_l),
+omega = K/L (u_r - u_l) and the 5 Hz control rate. The dimensions are the Kobuki base's datasheet
+values, not numbers from the paper: disc radius 0.176 m, wheel radius K = 0.035 m, wheel
+separation L = 0.23 m.
 """
 
 from __future__ import annotations

@@ -18,7 +18,6 @@ import numpy as np
 from sim.config import NavConfig
 from sim.layout import Layout
 from sim.placement import Placement
-from sim.robot import ACTION_HIGH, ACTION_LOW
 from sim.world import OUTCOME_NAMES, RUNNING, NavWorld, WorldState
 
 Policy = Callable[[np.ndarray], np.ndarray]  # (N, D) float32 observations -> (N, 2) (v, omega)
@@ -106,7 +105,7 @@ def rollout(layout: Layout, controller: Controller | Policy, placement: Placemen
             action = np.asarray(control.act(obs.astype(np.float32), world.state()),
                                 dtype=np.float64)
             res = world.step(action)
-            acts.append(np.clip(action, ACTION_LOW, ACTION_HIGH))
+            acts.append(world.velocity.copy())  # what was applied (bounds, acceleration limits)
             poses.append(world.robot.copy())
             returns[running] += res.reward[running]
             lengths[running] += 1

@@ -19,7 +19,7 @@ from sim.config import NavConfig
 from sim.geometry import disc_disc_distance, wrap_angle
 from sim.layout import Layout, resolve_layout
 from sim.placement import Placement, Placer, scenario_placement
-from sim.robot import ACTION_HIGH, ACTION_LOW, integrate
+from sim.robot import ACTION_HIGH, ACTION_LOW, DT, integrate
 from sim.sensing import Backend, NumpyBackend, obs_dim
 
 RUNNING, SUCCESS, COLLISION, TIMEOUT = 0, 1, 2, 3
@@ -90,6 +90,10 @@ class NavWorld:
         self.goal = np.zeros((self.n, 2))
         self.steps = np.zeros(self.n, dtype=np.int64)
         self.obs = np.zeros((self.n, self.obs_dim))
+        self.velocity = np.zeros((self.n, 2))  # the (v, omega) applied in the last step
+        limits = (self.config.max_linear_accel, self.config.max_angular_accel)
+        self._dv_max = (None if limits == (None, None) else
+                        np.array([np.inf if a is None else a * DT for a in limits]))
 
     def place(self, idx: np.ndarray, placement: Placement) -> np.ndarray:
         """Put episodes ``idx`` at ``placement`` and return their observations."""
@@ -99,6 +103,7 @@ class NavWorld:
         self.human[idx, 2] = wrap_angle(self.human[idx, 2])
         self.goal[idx] = placement.goal
         self.steps[idx] = 0
+        self.velocity[idx] = 0.0  # every episode starts at rest
         sens = self.backend.sense(self.robot[idx], self.human[idx], self.goal[idx])
         self.obs[idx] = sens.obs
         return sens.obs
@@ -119,9 +124,16 @@ class NavWorld:
                           self.steps.copy())
 
     def step(self, action: np.ndarray) -> StepResult:
-        """Apply ``(N, 2)`` actions (v, omega), clipped to the action bounds, for one 1/5 s."""
+        """Apply ``(N, 2)`` actions (v, omega), clipped to the action bounds, for one 1/5 s.
+
+        With acceleration limits (``NavConfig.max_linear_accel`` / ``max_angular_accel``) the
+        applied velocity moves from the last step's towards the command by at most limit x dt.
+        """
         a = np.clip(np.asarray(action, dtype=np.float64).reshape(self.n, 2), ACTION_LOW,
                     ACTION_HIGH)
+        if self._dv_max is not None:
+            a = self.velocity + np.clip(a - self.velocity, -self._dv_max, self._dv_max)
+        self.velocity = a
         self.robot = integrate(self.robot, a[:, 0], a[:, 1])
         self.steps += 1
         sens = self.backend.sense(self.robot, self.human, self.goal)
