@@ -5,6 +5,7 @@
 - :mod:`.training`: ``train``, ``train-many``, ``fidelity``, ``bench train``
 - :mod:`.planners`: ``rollout``, ``compare``, ``bench planners`` (the baselines)
 - :mod:`.analysis`: ``analyze``, ``export`` (statistics and exports of a study)
+- :mod:`.drive`: ``drive`` (the own policy on the real robot, JSON lines)
 - :mod:`.platform`: ``serve``, ``worker``, ``db``, ``experimenter``, ``bench api``
 
 :func:`main` runs it: a user's mistake is ``navstudy: error: ...`` on stderr with exit code 2,
@@ -19,7 +20,7 @@ from collections.abc import Sequence
 import typer
 
 # importing a command group registers its commands on ``app``
-from . import analysis, demonstrations, layouts, planners, platform, training  # noqa: F401
+from . import analysis, demonstrations, drive, layouts, planners, platform, training  # noqa: F401
 from ._app import CLIError, app
 
 __all__ = ["CLIError", "app", "main"]
