@@ -10,6 +10,7 @@ from fastapi.staticfiles import StaticFiles
 from starlette.concurrency import run_in_threadpool
 
 from server.api import router
+from server.dashboard import mount as mount_dashboard
 from server.errors import install_handlers
 from server.guards import RequestGuard
 from server.migrate import upgrade
@@ -36,12 +37,7 @@ def create_app(settings: Settings | None = None, *, migrate: bool = True) -> Fas
     app.add_middleware(RequestGuard, settings=settings)
     app.mount("/static", StaticFiles(directory=STATIC), name="static")
 
-    @app.get("/", response_class=HTMLResponse, include_in_schema=False)
-    def dashboard() -> str:
-        # (placeholder) the experimenter dashboard is its own issue; this page points to the API
-        return ("<!doctype html><title>navstudy</title><h1>navstudy</h1>"
-                "<p>Experimenter API: <a href='/docs'>/docs</a> (log in with "
-                "POST /api/v1/auth/login).</p>")
+    mount_dashboard(app)  # the experimenter dashboard at / (its pages and /assets)
 
     @app.get("/docs", response_class=HTMLResponse, include_in_schema=False)
     def docs() -> str:

@@ -5,7 +5,7 @@ Revises: 0006
 Create Date: 2026-12-16 19:20:00
 
 ``study_member`` (owner/member of a study), ``study_option`` (auto-start training, on by
-default) and ``experimenter.is_admin``. Before this revision every account saw every study, so
+default; the layouts, consent text and questionnaires the study uses) and ``experimenter.is_admin``. Before this revision every account saw every study, so
 an upgrade keeps that access explicit instead of taking it away silently: every existing account
 becomes a member of every existing study, the account that created a study (its audit event) its
 owner, and the oldest account an admin, who can then narrow the membership in the dashboard.
@@ -48,6 +48,9 @@ def upgrade() -> None:
         sa.Column('id', sa.Integer(), nullable=False),
         sa.Column('study_id', sa.Integer(), nullable=False),
         sa.Column('auto_train', sa.Boolean(), nullable=False),
+        sa.Column('layouts', sa.JSON(), nullable=True),
+        sa.Column('consent_text', sa.Text(), nullable=False),
+        sa.Column('questionnaires', sa.JSON(), nullable=True),
         sa.ForeignKeyConstraint(['study_id'], ['study.id'],
                                 name=op.f('fk_study_option_study_id_study'), ondelete='CASCADE'),
         sa.PrimaryKeyConstraint('id', name=op.f('pk_study_option')),

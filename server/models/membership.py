@@ -10,7 +10,7 @@ from __future__ import annotations
 from datetime import datetime
 from enum import StrEnum
 
-from sqlalchemy import ForeignKey, String, UniqueConstraint
+from sqlalchemy import JSON, ForeignKey, String, Text, UniqueConstraint
 from sqlalchemy.orm import Mapped, mapped_column
 
 from server.models.core import Base, one_of, utcnow
@@ -45,6 +45,9 @@ class StudyOption(Base):
                                           unique=True)
     # start a layout's training as soon as a participant's kept demos for it are complete
     auto_train: Mapped[bool] = mapped_column(default=True)
+    layouts: Mapped[list[str] | None] = mapped_column(JSON, default=None)  # None: every layout
+    consent_text: Mapped[str] = mapped_column(Text, default="")
+    questionnaires: Mapped[list[str] | None] = mapped_column(JSON, default=None)  # None: all
 
 
 __all__ = ["MemberRole", "StudyMember", "StudyOption"]

@@ -33,6 +33,13 @@ OWNER, MEMBER = MemberRole.OWNER.value, MemberRole.MEMBER.value
 # the REST routes that need an owner (or admin) of the record's study, as (method, path)
 OWNER_ROUTES = frozenset({("DELETE", "/api/v1/participants/{participant_id}")})
 _TABLES = {m.class_.__tablename__: m.class_ for m in Base.registry.mappers}
+# path parameters named after something other than their table
+_ALIASES = {"demo_id": "demonstration", "job_id": "training_job", "session_id": "study_session"}
+
+
+def table_of(param: str) -> str:
+    """The table a path parameter's id refers to (``job_id`` → ``training_job``)."""
+    return _ALIASES.get(param, param.removesuffix("_id"))
 
 
 def actor(exp: Experimenter) -> str:
@@ -72,8 +79,7 @@ def study_of(db: Session, param: str, value: int, _depth: int = 0) -> int | None
     when the record does not exist, or when ``param`` names no table that leads to a study."""
     if param == "study_id":
         return value
-    model = _TABLES.get(param.removesuffix("_id")) or (
-        _TABLES.get("study_session") if param == "session_id" else None)
+    model = _TABLES.get(table_of(param))
     if model is None or _depth > 4:
         return None
     row = db.get(model, value)
@@ -95,9 +101,9 @@ def study_of(db: Session, param: str, value: int, _depth: int = 0) -> int | None
 def known_param(param: str) -> bool:
     """Whether :func:`study_of` can trace this path parameter to a study (the auth-matrix test
     checks every route's parameters with it)."""
-    if param in ("study_id", "session_id"):
+    if param == "study_id":
         return True
-    model = _TABLES.get(param.removesuffix("_id"))
+    model = _TABLES.get(table_of(param))
     if model is None:
         return False
     seen, todo = set(), [model.__table__]
@@ -115,19 +121,20 @@ def check_route(db: Session, *, experimenter: Experimenter, method: str, path: s
                 params: Mapping[str, str]) -> None:
     """403 unless the experimenter may use this REST route on these records; GETs of a study's
     records are audited as views."""
+    seen: list[tuple[str, int, int]] = []  # (param, id, study) of every traced id
     for param, raw in params.items():
         if not param.endswith("_id") or not str(raw).isdigit() or int(raw) > 2**62:
             continue  # a malformed id: the route's own validation answers 422
         study_id = study_of(db, param, int(raw))
-        if study_id is None:
-            continue  # no such record: the route answers 404 itself
-        require(db, experimenter=experimenter, study_id=study_id,
-                manage=(method, path) in OWNER_ROUTES)
-        if method == "GET":
-            audit(db, actor=actor(experimenter), action="view", record_type=param[:-3],
-                  record_id=int(raw), detail={"route": path, "study_id": study_id})
-            db.commit()
-        return
+        if study_id is not None:  # None: no such record, the route answers 404 itself
+            require(db, experimenter=experimenter, study_id=study_id,
+                    manage=(method, path) in OWNER_ROUTES)
+            seen.append((param, int(raw), study_id))
+    if seen and method == "GET":
+        param, record_id, study_id = seen[-1]  # the most specific record of the path
+        audit(db, actor=actor(experimenter), action="view", record_type=table_of(param),
+              record_id=record_id, detail={"route": path, "study_id": study_id})
+        db.commit()
 
 
 def visible_studies(db: Session, *, experimenter: Experimenter) -> list[Study]:
@@ -242,3 +249,46 @@ def set_auto_train(db: Session, *, by: Experimenter, study_id: int, on: bool) ->
         db.rollback()
         raise Conflict("the option changed at the same time; reload") from None
 
+
+
+def options(db: Session, *, study_id: int) -> StudyOption:
+    """The study's dashboard options (the defaults when none were stored)."""
+    row = db.scalar(select(StudyOption).where(StudyOption.study_id == study_id))
+    return row or StudyOption(study_id=study_id, auto_train=True, layouts=None, consent_text="",
+                              questionnaires=None)
+
+
+def set_options(db: Session, *, by: Experimenter, study_id: int, condition_order: str,
+                layouts: list[str], consent_text: str = "",
+                questionnaires: list[str] | None = None) -> None:
+    """Store what the create form asks beyond the study's REST fields: its condition order
+    (on the study), layouts, consent text and questionnaires; each checked, 422 naming it."""
+    from server.services.evaluation import set_condition_order
+    from sim.layout import layout_names
+    from study.conditions import parse_order_design
+    from study.questionnaires import QUESTIONNAIRES
+
+    require(db, experimenter=by, study_id=study_id)
+    try:
+        order = parse_order_design(condition_order)
+    except ValueError as err:
+        raise Invalid(f"condition_order: {err}") from None
+    unknown = sorted(set(layouts) - set(layout_names()))
+    if not layouts or unknown:
+        raise Invalid(f"layouts: choose from {', '.join(layout_names())}"
+                      + (f"; unknown: {', '.join(unknown)}" if unknown else ""))
+    bad_q = sorted(set(questionnaires or ()) - set(QUESTIONNAIRES))
+    if bad_q:
+        raise Invalid(f"questionnaires: unknown {', '.join(bad_q)}")
+    if len(consent_text) > 20_000:
+        raise Invalid("consent_text: at most 20 000 characters")
+    row = db.scalar(select(StudyOption).where(StudyOption.study_id == study_id))
+    if row is None:
+        row = StudyOption(study_id=study_id, auto_train=True)
+        db.add(row)
+    row.layouts, row.consent_text = list(layouts), consent_text
+    row.questionnaires = list(questionnaires) if questionnaires else None
+    audit(db, actor=actor(by), action="study.options", record_type="study", record_id=study_id,
+          detail={"layouts": list(layouts)})
+    db.commit()
+    set_condition_order(db, study=db.get(Study, study_id), design=order.value, actor=actor(by))
