@@ -136,6 +136,7 @@ class DemoSet:
         path.parent.mkdir(parents=True, exist_ok=True)
         layout = get_layout(self.layout)
         meta = {"format": FORMAT, "version": VERSION, "layout": self.layout,
+                "layout_hash": layout.content_hash,
                 "participant": self.participant, "processing_version": self.processing_version,
                 "obs_dim": obs_dim(layout), "obs_names": observation_names(layout),
                 "n_demos": self.n_demos}
@@ -185,6 +186,15 @@ def load_demoset(path: str | Path) -> DemoSet:
         layout = get_layout(meta.get("layout"))
     except LayoutError as err:
         raise DemoSetError(f"{path}: {err}") from None
+    # Decision: a demo set recorded before layout hashes were stored (no ``layout_hash``) is
+    # accepted as it is; one recorded in another version of the layout file is refused, since
+    # its transitions describe walls and scenarios that are no longer there.
+    recorded = meta.get("layout_hash")
+    if recorded is not None and recorded != layout.content_hash:
+        raise DemoSetError(
+            f"{path}: recorded in another version of layout {meta['layout']!r} (layout hash "
+            f"{str(recorded)[:12]}, the layout file now has {layout.content_hash[:12]}); "
+            f"process its strokes again in the current layout, or restore that layout file")
     t = Transitions(data["obs"], data["action"], data["reward"], data["next_obs"],
                     data["terminated"].astype(bool))
     n = t.size

@@ -145,7 +145,8 @@ def test_file_is_a_plain_npz(saved):
         assert z["summaries"].shape == (3,)
     layout = get_layout("room")
     assert meta == {"format": "navstudy-demoset", "version": 1, "layout": "room",
-                    "participant": "P07", "processing_version": PROCESSING_VERSION,
+                    "layout_hash": layout.content_hash, "participant": "P07",
+                    "processing_version": PROCESSING_VERSION,
                     "obs_dim": obs_dim(layout), "obs_names": observation_names(layout),
                     "n_demos": 3}
 
@@ -272,3 +273,29 @@ def test_load_unknown_layout(saved, tmp_path):
     path = write_npz(tmp_path / "garage.npz", **arrays)
     with pytest.raises(DemoSetError):
         load_demoset(path)
+
+
+def _rewrite_meta(path, **changes) -> None:
+    with np.load(path, allow_pickle=False) as z:
+        data = {k: z[k] for k in z.files}
+    meta = json.loads(str(data["meta"]))
+    meta.update(changes)
+    for key in [k for k, v in changes.items() if v is None]:
+        del meta[key]
+    data["meta"] = np.array(json.dumps(meta))
+    np.savez_compressed(path, **data)
+
+
+def test_the_layout_hash_is_stored_and_checked(saved):
+    _, saved = saved
+    meta = json.loads(str(np.load(saved, allow_pickle=False)["meta"]))
+    assert meta["layout_hash"] == get_layout("room").content_hash
+    _rewrite_meta(saved, layout_hash="0" * 64)
+    with pytest.raises(DemoSetError, match="another version of layout 'room'"):
+        load_demoset(saved)
+
+
+def test_a_demo_set_from_before_layout_hashes_still_loads(saved):
+    _, saved = saved
+    _rewrite_meta(saved, layout_hash=None)
+    assert load_demoset(saved).n_demos > 0
