@@ -20,7 +20,16 @@ from collections.abc import Sequence
 import typer
 
 # importing a command group registers its commands on ``app``
-from . import analysis, demonstrations, drive, layouts, planners, platform, training  # noqa: F401
+from . import (  # noqa: F401
+    analysis,
+    dashboard,
+    demonstrations,
+    drive,
+    layouts,
+    planners,
+    platform,
+    training,
+)
 from ._app import CLIError, app
 
 __all__ = ["CLIError", "app", "main"]
