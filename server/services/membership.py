@@ -30,8 +30,15 @@ from server.services.audit import audit
 
 ADMIN = "admin"
 OWNER, MEMBER = MemberRole.OWNER.value, MemberRole.MEMBER.value
-# the REST routes that need an owner (or admin) of the record's study, as (method, path)
-OWNER_ROUTES = frozenset({("DELETE", "/api/v1/participants/{participant_id}")})
+# the REST routes that need an owner (or admin) of the record's study, as (method, path);
+# the path as its resource router declares it, without the API's /api/v1 prefix
+API_PREFIX = "/api/v1"
+OWNER_ROUTES = frozenset({("DELETE", "/participants/{participant_id}")})
+
+
+def needs_owner(method: str, path: str) -> bool:
+    """Whether this REST route (``path`` with or without /api/v1) needs an owner or admin."""
+    return (method, path.removeprefix(API_PREFIX)) in OWNER_ROUTES
 _TABLES = {m.class_.__tablename__: m.class_ for m in Base.registry.mappers}
 # path parameters named after something other than their table
 _ALIASES = {"demo_id": "demonstration", "job_id": "training_job", "session_id": "study_session"}
@@ -128,7 +135,7 @@ def check_route(db: Session, *, experimenter: Experimenter, method: str, path: s
         study_id = study_of(db, param, int(raw))
         if study_id is not None:  # None: no such record, the route answers 404 itself
             require(db, experimenter=experimenter, study_id=study_id,
-                    manage=(method, path) in OWNER_ROUTES)
+                    manage=needs_owner(method, path))
             seen.append((param, int(raw), study_id))
     if seen and method == "GET":
         param, record_id, study_id = seen[-1]  # the most specific record of the path
