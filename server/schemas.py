@@ -2,11 +2,24 @@
 
 from __future__ import annotations
 
+import math
+import re
 from datetime import datetime
-from typing import Any
+from typing import Annotated, Any
 
-from pydantic import AliasChoices, BaseModel, ConfigDict, Field, StrictInt, field_validator
+from pydantic import (
+    AliasChoices,
+    AllowInfNan,
+    BaseModel,
+    ConfigDict,
+    Field,
+    StrictBool,
+    StrictFloat,
+    StrictInt,
+    field_validator,
+)
 
+from demos.stroke import Stroke
 from server.models import TRAINING_PRESET_DEFAULT, JobStatus, SessionKind
 from study.conditions import Condition, parse_condition
 from study.protocol import (
@@ -37,7 +50,7 @@ class TokenPublic(BaseModel):
 class StudyCreate(_In):
     name: str = Field(min_length=1, max_length=200)
     description: str = Field(default="", max_length=5000)
-    demos_per_scenario: int = Field(
+    demos_per_scenario: StrictInt = Field(
         default=DEMOS_PER_SCENARIO_DEFAULT, ge=DEMOS_PER_SCENARIO_MIN, le=DEMOS_PER_SCENARIO_MAX,
         # the API's first name for it is still accepted (deprecated)
         validation_alias=AliasChoices("demos_per_scenario", "demos_per_pair"),
@@ -113,15 +126,71 @@ class DemoPublic(_Out):
 
 
 class DemoPatch(_In):
-    kept: bool
+    kept: StrictBool
+
+
+# -- strict JSON types (issue 19 item 13): a request's numbers are JSON numbers, its booleans
+# JSON booleans; ``true`` is no scenario 1 and ``"0.2"`` no speed -------------------------------
+Number = Annotated[StrictFloat, AllowInfNan(False)]  # an int or float, finite; never a bool
+
+
+_Points = list[tuple[Number, Number, Number]]
+for _limit in Stroke.model_fields["points"].metadata:  # the stroke's own limits (a point cap)
+    _Points = Annotated[_Points, _limit]
+
+
+class StrokeCreate(Stroke):
+    """A stroke as the REST API takes it: the same fields and limits as
+    :class:`demos.stroke.Stroke`, with JSON types exactly (the scene and the CLI build their
+    strokes in code)."""
+
+    scenario: StrictInt = Field(ge=0, description=Stroke.model_fields["scenario"].description)
+    points: _Points = Field(description=Stroke.model_fields["points"].description)
+
+
+# (decision) bounds of a job's overrides that the trainer's own check leaves open: a run longer
+# than 10x the paper's schedule (800 epochs of 5000 interactions) is a typo, not a study
+OVERRIDE_MAX = {"epochs": 8_000, "steps_per_epoch": 500_000, "prefill_steps": 5_000_000,
+                "eval_episodes": 1_000, "buffer_size": 50_000_000, "num_envs": 256,
+                "checkpoint_every": 8_000, "threads": 256}
+# a torch device a worker can be asked for; a device this API's machine lacks may exist on a
+# worker's, so only the name is checked here
+DEVICE_RE = re.compile(r"^(cpu|cuda(:\d{1,2})?|mps)$")
+
+
+def _finite(value: Any, where: str) -> None:
+    if isinstance(value, float) and not math.isfinite(value):
+        raise ValueError(f"{where}: must be a finite number, got {value!r}")
+    if isinstance(value, dict):
+        for k, v in value.items():
+            _finite(v, f"{where}.{k}")
+    if isinstance(value, list):
+        for v in value:
+            _finite(v, where)
 
 
 class JobCreate(_In):
     layout: str = Field(min_length=1, max_length=50)
     preset: str | None = Field(default=None, min_length=1, max_length=20,
                                description="trainer preset; omitted: the study's")
-    overrides: dict[str, Any] = Field(default_factory=dict,
-                                      description="training config fields, by name")
+    overrides: dict[str, Any] = Field(
+        default_factory=dict, description="training config fields, by name; JSON types "
+        f"exactly, finite numbers; device cpu, cuda[:N] or mps; bounds {OVERRIDE_MAX}")
+
+    @field_validator("overrides")
+    @classmethod
+    def _sane_overrides(cls, value: dict[str, Any]) -> dict[str, Any]:
+        for key, v in value.items():
+            _finite(v, key)
+        device = value.get("device")
+        if device is not None and not (isinstance(device, str) and DEVICE_RE.match(device)):
+            raise ValueError(f"device: unknown torch device {device!r}; use cpu, cuda, "
+                             "cuda:N or mps")
+        for key, most in OVERRIDE_MAX.items():
+            v = value.get(key)
+            if isinstance(v, int) and not isinstance(v, bool) and v > most:
+                raise ValueError(f"{key}: at most {most:_}, got {v:_}")
+        return value
 
 
 class Progress(BaseModel):

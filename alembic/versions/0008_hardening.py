@@ -32,12 +32,13 @@ def _withdrawal_upgrade() -> None:
     op.create_table(
         'withdrawal',
         sa.Column('id', sa.Integer(), nullable=False),
-        sa.Column('participant_id', sa.Integer(), nullable=False),
+        sa.Column('withdrawn_participant_id', sa.Integer(), nullable=False),
         sa.Column('study_id', sa.Integer(), nullable=False),
         sa.Column('code_hash', sa.String(length=64), nullable=False),
         sa.Column('created_at', sa.DateTime(timezone=True), nullable=False),
         sa.PrimaryKeyConstraint('id', name=op.f('pk_withdrawal')),
-        sa.UniqueConstraint('participant_id', name=op.f('uq_withdrawal_participant_id')),
+        sa.UniqueConstraint('withdrawn_participant_id',
+                            name=op.f('uq_withdrawal_withdrawn_participant_id')),
         sa.UniqueConstraint('study_id', 'code_hash', name='study_code_hash'),
         sqlite_autoincrement=True,
     )

@@ -6,10 +6,9 @@ import time
 
 from fastapi import Response
 
-from demos.stroke import Stroke
 from server.api.routing import resource_router
 from server.deps import PrincipalDep, SessionDep, owned
-from server.schemas import DemoPatch, DemoPublic
+from server.schemas import DemoPatch, DemoPublic, StrokeCreate
 from server.services import demos, participants
 
 router = resource_router(tag="demonstrations")
@@ -18,7 +17,7 @@ router = resource_router(tag="demonstrations")
 @router.post("/participants/{participant_id}/demonstrations", response_model=DemoPublic,
              status_code=201,
              responses={422: {"description": "the stroke is rejected; detail says why"}})
-def submit_demo(participant_id: int, stroke: Stroke, db: SessionDep, who: PrincipalDep,
+def submit_demo(participant_id: int, stroke: StrokeCreate, db: SessionDep, who: PrincipalDep,
                 response: Response, session_id: int | None = None):
     """Submit a drawn stroke; it is processed and stored, or rejected with the reason."""
     owned(who, participant_id)

@@ -23,7 +23,8 @@ class Withdrawal(Base):
     id: Mapped[int] = mapped_column(primary_key=True)
     # no foreign key: the participant row is gone, and a restored older database must still
     # be able to match the id (ids are never reused, so it names only the withdrawn one)
-    participant_id: Mapped[int] = mapped_column(Integer, unique=True)
+    # not named participant_id: it is no participant's row (no table scan may take it for one)
+    withdrawn_participant_id: Mapped[int] = mapped_column(Integer, unique=True)
     study_id: Mapped[int] = mapped_column(Integer, index=True)  # no FK either: outlives it
     code_hash: Mapped[str] = mapped_column(String(64))
     created_at: Mapped[datetime] = mapped_column(default=utcnow)

@@ -10,6 +10,7 @@ from sqlalchemy import func, select
 
 from server.db import session_scope
 from server.models import AuditEvent, Base, EpochMetric, Participant, Policy, TrainingJob
+from server.models.withdrawal import Withdrawal
 from server.services.training import job_dir
 
 API = "/api/v1"
@@ -125,7 +126,9 @@ def test_withdrawal_leaves_one_audit_event_without_personal_data(two) -> None:
             AuditEvent.action == "participant.withdraw")).all()
         assert len(events) == 1
         ev = events[0]
-        assert (ev.record_type, ev.record_id) == ("participant", gone.id)
+        # the event names the withdrawal record, not the participant (issue 19 item 5)
+        assert ev.record_type == "withdrawal"
+        assert db.get(Withdrawal, ev.record_id).withdrawn_participant_id == gone.id
         assert ev.actor.startswith("experimenter:")
         assert set(ev.detail) <= {"study_id", "jobs"}
         everything = json.dumps([
