@@ -46,21 +46,43 @@ DENSE_SPACING = 0.005  # (decision) m, spacing of the densely evaluated spline
 _OMEGA_TOL = 1e-6  # rad/s slack before a turn counts as too sharp
 
 
-class DemoRejected(ValueError):
-    """A stroke that cannot become a demonstration.
+@dataclass(frozen=True)
+class Problem:
+    """One thing wrong with a stroke.
 
     Attributes:
-        code: machine-readable reason (``too_short``, ``collision``, ...).
-        reason: the sentence shown to the participant.
+        code: machine-readable reason (``too_short``, ``collision``, ...); tests assert these.
+        reason: the sentence shown to the participant, in their words.
+        where: the floor spot ``(x, y)`` the problem is at (marked in the scene), or None.
     """
 
-    def __init__(self, code: str, reason: str) -> None:
-        super().__init__(reason)
-        self.code = code
-        self.reason = reason
+    code: str
+    reason: str
+    where: tuple[float, float] | None = None
+
+
+class DemoRejected(ValueError):
+    """A stroke that cannot become a demonstration, with every problem found at once.
+
+    Attributes:
+        problems: what is wrong, in the order a participant would fix it.
+        code: the first problem's code (``too_short``, ``collision``, ...).
+        reason: all problems' sentences, joined.
+    """
+
+    def __init__(self, code: str | list[Problem], reason: str | None = None) -> None:
+        problems = code if isinstance(code, list) else [Problem(code, reason or code)]
+        self.problems = problems
+        self.code = problems[0].code
+        self.reason = " ".join(p.reason for p in problems)
+        super().__init__(self.reason)
+
+    @property
+    def codes(self) -> list[str]:
+        return [p.code for p in self.problems]
 
     def __reduce__(self) -> tuple:  # picklable across processes (the server's process pool)
-        return (DemoRejected, (self.code, self.reason))
+        return (DemoRejected, (self.problems,))
 
 
 @dataclass(frozen=True)
@@ -97,8 +119,23 @@ class ProcessedDemo:
 
 
 # -- checks ---------------------------------------------------------------------------------
-def _check_points(pts: np.ndarray, layout: Layout, start: tuple[float, float, float]) -> None:
-    """The cheap checks on the raw points, in the order a participant would fix them."""
+# Rules the paper does not state, each a (decision), each shown to the participant with its
+# reason: MIN_LENGTH (a stroke shorter than the robot's own few steps teaches nothing),
+# MAX_START_OFFSET (the robot starts where the drawing starts, so a stroke begun far from the
+# robot would teleport it), GOAL_TOLERANCE (below), the |omega| cap (the Kobuki cannot turn
+# faster, so such a path cannot be driven as drawn) and the 300-step limit (an episode ends
+# there in training, so a longer demonstration would never reach its goal).
+GOAL_TOLERANCE = 0.4  # (decision) m, last drawn point to the green cone's centre: the robot's
+# diameter (0.35 m) plus 5 cm, so a stroke that ends touching the cone on any side is accepted
+
+
+def _check_points(pts: np.ndarray, layout: Layout, start: tuple[float, float, float],
+                  goal: tuple[float, float] | None = None) -> list[Problem]:
+    """The cheap checks on the raw points, in the order a participant would fix them.
+
+    A stroke that cannot be read at all (too few or many points, NaN) raises at once; every
+    other problem is collected, so the participant hears of all of them together.
+    """
     n = len(pts)
     if n < 2:
         raise DemoRejected("too_few_points", "Draw a path: a stroke needs at least 2 points.")
@@ -108,57 +145,77 @@ def _check_points(pts: np.ndarray, layout: Layout, start: tuple[float, float, fl
     if not np.all(np.isfinite(pts)):
         raise DemoRejected("not_finite", "The stroke contains invalid numbers (NaN or "
                            "infinity); draw it again.")
+    problems: list[Problem] = []
     bad = np.flatnonzero((pts[:, 2] < SPEED_MIN - 1e-9) | (pts[:, 2] > SPEED_MAX + 1e-9))
     if len(bad):
         i = bad[0]
-        raise DemoRejected("speed_out_of_range", f"Speed {pts[i, 2]:.2f} m/s at point {i} is "
-                           f"outside the allowed {SPEED_MIN:.2f}-{SPEED_MAX:.2f} m/s.")
+        problems.append(Problem(
+            "speed_out_of_range", f"Speed {pts[i, 2]:.2f} m/s at point {i} is outside the "
+            f"allowed {SPEED_MIN:.2f}-{SPEED_MAX:.2f} m/s.", _xy(pts[i])))
     out = np.flatnonzero(~layout.contains(pts[:, :2]))
     if len(out):
         i = out[0]
-        raise DemoRejected("outside_layout", f"Part of the path (point {i} at x={pts[i, 0]:.2f},"
-                           f" y={pts[i, 1]:.2f}) lies outside the {layout.name}.")
+        problems.append(Problem("outside_layout", f"Part of the path lies outside the "
+                                f"{layout.name}.", _xy(pts[i])))
     length = float(segment_lengths(pts).sum())
     if length < MIN_LENGTH:
-        raise DemoRejected("too_short", f"The path is only {length:.2f} m long; draw at least "
-                           f"{MIN_LENGTH:.1f} m.")
+        problems.append(Problem("too_short", f"The path is only {length:.2f} m long; draw at "
+                                f"least {MIN_LENGTH:.1f} m.", _xy(pts[-1])))
     offset = float(np.hypot(pts[0, 0] - start[0], pts[0, 1] - start[1]))
     if offset > MAX_START_OFFSET:
-        raise DemoRejected("start_too_far", f"Start the path at the robot: its first point is "
-                           f"{offset:.2f} m away from it (at most {MAX_START_OFFSET:.1f} m).")
+        problems.append(Problem(
+            "start_too_far", f"Start the path at the robot: its first point is {offset:.2f} m "
+            f"away from it (at most {MAX_START_OFFSET:.1f} m).", _xy(pts[0])))
+    if goal is not None:
+        miss = float(np.hypot(pts[-1, 0] - goal[0], pts[-1, 1] - goal[1]))
+        if miss > GOAL_TOLERANCE:
+            problems.append(Problem(
+                "end_far_from_goal", f"End the path at the green cone: it stops {miss:.1f} m "
+                f"short of it (at most {GOAL_TOLERANCE:.1f} m).", _xy(pts[-1])))
+    return problems
 
 
-def _collision_reason(layout: Layout, config: NavConfig, obs: np.ndarray,
-                      pose: np.ndarray) -> str:
-    where = f"near x={pose[0]:.2f}, y={pose[1]:.2f}"
+def _xy(p: np.ndarray) -> tuple[float, float]:
+    return round(float(p[0]), 3), round(float(p[1]), 3)
+
+
+def _collision_problem(layout: Layout, config: NavConfig, obs: np.ndarray,
+                       pose: np.ndarray) -> Problem:
     if obs[0] < ROBOT_RADIUS + config.human_radius:
-        what = "touch the human"
+        what = "come too close to the person: it would touch the human"
     elif not layout.contains(pose[:2]):
         what = "leave the floor"
     else:
         i = int(np.argmin(obs[4::2]))
         kind, name = layout.obstacle_kinds[i], layout.obstacle_names[i]
         what = "run into a wall" if kind == "wall" else f"run into the {name}"
-    return (f"The robot would {what} {where}. Keep the path at least "
-            f"{ROBOT_RADIUS:.2f} m (the robot's radius) away from it and draw again.")
+    return Problem("collision", f"The robot would {what}. Keep the path at least "
+                   f"{ROBOT_RADIUS:.2f} m (the robot's radius) away from it.", _xy(pose))
 
 
 def _check_commanded_path(layout: Layout, config: NavConfig, pts: np.ndarray,
-                          human: tuple[float, float, float]) -> None:
-    """Reject a path whose command points touch anything, up to its very end.
+                          human: tuple[float, float, float]) -> list[Problem]:
+    """Problems where the command points touch anything, up to the path's very end: the first
+    spot for each thing touched (the human, the floor's edge, each wall or piece of furniture).
 
     The execution stops once the robot is within the goal radius of the end, so the last
     ~20 cm are checked here, geometrically, with the same geometry the simulator uses.
     """
     d_obs, _, _ = Boxes.from_layout(layout).nearest(pts)
     d_h = np.hypot(pts[:, 0] - human[0], pts[:, 1] - human[1])
-    bad = (d_obs.min(axis=1) < ROBOT_RADIUS) | (d_h < ROBOT_RADIUS + config.human_radius) | (
-        ~layout.contains(pts))
-    if bad.any():
-        i = int(np.argmax(bad))
-        obs = np.zeros(4 + 2 * layout.n_obstacles)
-        obs[0], obs[4::2] = d_h[i], d_obs[i]
-        raise DemoRejected("collision", _collision_reason(layout, config, obs, pts[i]))
+    kinds = {
+        "human": d_h < ROBOT_RADIUS + config.human_radius,
+        "floor": ~layout.contains(pts),
+        **{f"obstacle{j}": d_obs[:, j] < ROBOT_RADIUS for j in range(layout.n_obstacles)},
+    }
+    problems = []
+    for bad in kinds.values():
+        if bad.any():
+            i = int(np.argmax(bad))
+            obs = np.full(4 + 2 * layout.n_obstacles, np.inf)
+            obs[0], obs[4::2] = d_h[i], d_obs[i]
+            problems.append((i, _collision_problem(layout, config, obs, pts[i])))
+    return [p for _, p in sorted(problems, key=lambda ip: ip[0])]
 
 
 # -- the spline -----------------------------------------------------------------------------
@@ -267,13 +324,17 @@ def _max_deviation(sp: _Spline, poses: np.ndarray, actions: np.ndarray, s_cmd: n
 
 # -- processing -----------------------------------------------------------------------------
 def process_stroke(stroke: Stroke, *, config: NavConfig | None = None,
-                   backend: str = "numpy") -> ProcessedDemo:
-    """Turn a stroke into demonstration transitions, or raise :class:`DemoRejected`.
+                   backend: str = "numpy", require_goal: bool = False) -> ProcessedDemo:
+    """Turn a stroke into demonstration transitions, or raise :class:`DemoRejected` with
+    every problem found.
 
     Args:
         stroke: the drawn path.
         config: task numbers (the demonstration goal reward is switched on here).
         backend: sim backend that executes the commands (``numpy`` or ``bullet``).
+        require_goal: also require the stroke to end within :data:`GOAL_TOLERANCE` of the
+            scenario's goal (the participant scene does; stored strokes and hand-built test
+            strokes may end short of it, and the goal moves to their end).
     """
     try:
         layout = get_layout(stroke.layout)
@@ -282,26 +343,36 @@ def process_stroke(stroke: Stroke, *, config: NavConfig | None = None,
         raise DemoRejected("unknown_scenario", str(err)) from None
     config = (config or NavConfig()).with_(demo_goal_reward=True)
     pts = stroke.array()
-    _check_points(pts, layout, scenario.robot_start)
-    sp = _fit_spline(pts)
+    problems = _check_points(pts, layout, scenario.robot_start,
+                             scenario.goal if require_goal else None)
+    if any(p.code == "too_short" for p in problems):
+        raise DemoRejected(problems)
+    # The path's own problems are looked for even when the raw points have some (with the
+    # speeds clipped), so the participant hears of all of them at once.
+    sp = _fit_spline(np.column_stack([pts[:, :2], np.clip(pts[:, 2], SPEED_MIN, SPEED_MAX)]))
 
     shifts = np.arange(N_AUG + 1) * (sp.v[0] * DT / (N_AUG + 1))
     cmd_pts, theta0, v, omega, n_steps, s_cmd = _commands(sp, shifts)
     if n_steps.min() < 1:
-        raise DemoRejected("too_short", "The path is too short for the robot to drive it; draw "
-                           f"at least {MIN_LENGTH:.1f} m.")
+        raise DemoRejected(problems + [Problem(
+            "too_short", "The path is too short for the robot to drive it; draw at least "
+            f"{MIN_LENGTH:.1f} m.", _xy(pts[-1]))])
     too_sharp = np.nanmax(np.abs(omega), axis=0) > OMEGA_MAX + _OMEGA_TOL
     if too_sharp.any():
         i = int(np.argmax(too_sharp))
-        x, y = cmd_pts[0, min(i, n_steps[0]), :]
-        raise DemoRejected("too_sharp", f"The path turns too sharply for the robot near "
-                           f"x={x:.2f}, y={y:.2f} (it turns at most {OMEGA_MAX:.0f} rad/s); "
-                           "draw a wider curve or slow down there.")
-    _check_commanded_path(layout, config, cmd_pts[0, : n_steps[0] + 1], scenario.human)
+        problems.append(Problem(
+            "too_sharp", f"A corner is too sharp for the robot: the path turns too sharply "
+            f"there (the robot turns at most {OMEGA_MAX:.0f} rad/s); draw a wider curve or "
+            "slow down there.", _xy(cmd_pts[0, min(i, n_steps[0]), :])))
+    problems += _check_commanded_path(layout, config, cmd_pts[0, : n_steps[0] + 1],
+                                      scenario.human)
     if n_steps.max() > config.max_steps:
-        raise DemoRejected("too_long", f"Following this path takes {n_steps.max() * DT:.0f} s; "
-                           f"the robot must reach its goal within {config.max_steps * DT:.0f} s. "
-                           "Draw it shorter or faster.")
+        problems.append(Problem(
+            "too_long", f"Following this path takes {n_steps.max() * DT:.0f} s; the robot must "
+            f"reach its goal within {config.max_steps * DT:.0f} s. Draw it shorter or faster.",
+            None))
+    if problems:
+        raise DemoRejected(problems)
     return _execute(stroke, layout, scenario.human, config, backend, sp, cmd_pts, theta0, v,
                     omega, n_steps, s_cmd)
 
@@ -336,8 +407,8 @@ def _execute(stroke: Stroke, layout: Layout, human: tuple[float, float, float],
             hit = alive[i] & (res.outcome == COLLISION)
             if hit.any():
                 k = int(np.argmax(hit))
-                raise DemoRejected("collision", _collision_reason(layout, config, res.obs[k],
-                                                                  world.robot[k]))
+                raise DemoRejected([_collision_problem(layout, config, res.obs[k],
+                                                       world.robot[k])])
             active &= ~res.terminated & (i + 1 < n_steps)
             obs = res.obs
             if not active.any():

@@ -7,7 +7,9 @@ JSON form::
 ``x, y`` are floor coordinates in metres in the layout frame, ``speed`` the robot speed in m/s
 the participant chose at that point (within ``demos.processing.SPEED_MIN`` .. ``SPEED_MAX``).
 Optional ``view`` records the camera preset the stroke was drawn in (a follow-up study found the
-view changes what people prefer).
+view changes what people prefer). Optional ``replay`` records how the participant saw the
+robot's replay before keeping it: ``full`` (at real speed to the end), ``fast`` (to the end,
+partly fast-forwarded) or ``skipped``.
 
 The model only checks the *shape* of the data; whether a stroke is a usable demonstration is
 decided by :func:`demos.processing.process_stroke`, which gives reasons a participant can read.
@@ -17,6 +19,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
@@ -33,6 +36,8 @@ class Stroke(BaseModel):
         description="[x, y, speed] per drawn point: metres in the layout frame, m/s")
     view: str | None = Field(default=None, max_length=32,
                              description="camera preset while drawing (overview, top, human)")
+    replay: Literal["full", "fast", "skipped"] | None = Field(
+        default=None, description="how the replay was watched before Keep (the scene sets it)")
 
     def array(self) -> np.ndarray:
         """Points as an ``(N, 3)`` float64 array (empty strokes give shape ``(0, 3)``)."""

@@ -15,11 +15,20 @@ from dataclasses import dataclass, field
 import numpy as np
 import viser
 
-from server.scene.scene_math import majority_view, path_segments, ray_direction_floor, ray_floor
+from server.scene.scene_math import (
+    band_mesh,
+    majority_view,
+    path_segments,
+    ray_direction_floor,
+    ray_floor,
+)
 from sim.layout import Layout
+from sim.robot import ROBOT_RADIUS
 
 MIN_SPACING = 0.01  # m; pointer jitter below this adds no point
 PATH_NAME = "/drawing/path"
+BAND_NAME = "/drawing/band"
+BAND_COLOR = (70, 110, 200)
 
 
 @dataclass
@@ -55,6 +64,7 @@ class Drawing:
         self.rejected_points = 0  # pointer positions off the floor, ignored
         self._render_lock = threading.Lock()
         self._line: viser.LineSegmentsHandle | None = None
+        self._band: viser.MeshHandle | None = None
         self._end: viser.IcosphereHandle | None = None
 
     # -- enabling ----------------------------------------------------------------------------
@@ -160,17 +170,24 @@ class Drawing:
 
     # -- display -----------------------------------------------------------------------------
     def render(self) -> None:
-        """Show the path coloured by speed (blue slow -> red fast) and its end point."""
+        """Show the path coloured by speed (blue slow -> red fast) on a translucent band of the
+        robot's width (the floor its body covers), and its end point."""
         pts = self.points()
         scene = self.client.scene
         with self._render_lock:
             # Re-adding a node under the same name replaces it in place (no flicker).
             if len(pts) >= 2:
                 seg, col = path_segments(pts)
-                self._line = scene.add_line_segments(PATH_NAME, seg, col, thickness=0.035)
-            elif self._line is not None:
-                self._line.remove()
-                self._line = None
+                self._line = scene.add_line_segments(PATH_NAME, seg, col, thickness=0.04)
+                verts, faces = band_mesh(pts, ROBOT_RADIUS)
+                self._band = scene.add_mesh_simple(BAND_NAME, verts, faces, color=BAND_COLOR,
+                                                   opacity=0.3, side="double", cast_shadow=False,
+                                                   receive_shadow=False)
+            else:
+                for node in (self._line, self._band):
+                    if node is not None:
+                        node.remove()
+                self._line = self._band = None
             if len(pts):
                 self._end = scene.add_icosphere("/drawing/end", radius=0.04, color=(20, 20, 20),
                                                 position=(pts[-1, 0], pts[-1, 1], 0.03))
@@ -181,10 +198,10 @@ class Drawing:
     def hide(self) -> None:
         """Remove the drawn path from the scene (the points stay)."""
         with self._render_lock:
-            for node in (self._line, self._end):
+            for node in (self._line, self._end, self._band):
                 if node is not None:
                     node.remove()
-            self._line = self._end = None
+            self._line = self._end = self._band = None
 
     def _changed(self) -> None:
         self.render()

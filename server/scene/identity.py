@@ -2,7 +2,9 @@
 
 The page's query string never reaches the server, so an invite URL carries the token in the
 websocket path (``?websocket=ws://host:port/p/<token>``, see
-``server.services.participants.invite_url``).
+``server.services.participants.invite_url``). Once connected, the scene gives the page a
+per-connection session key instead (:mod:`server.scene.keys`), and a reload of that tab
+connects with ``/s/<key>``.
 viser 1.1.1 has no public API for the handshake path; :func:`websocket_path` is the ONE place
 that reads it through viser's private attributes, pinned to that version.
 """
@@ -16,6 +18,7 @@ import viser
 
 VISER_VERSION = "1.1.1"  # the private attributes below are checked against this release
 TOKEN_RE = re.compile(r"^/p/([A-Za-z0-9_-]{8,200})/?$")
+SESSION_KEY_RE = re.compile(r"^/s/([A-Za-z0-9_-]{16,64})/?$")
 
 log = logging.getLogger(__name__)
 
@@ -45,4 +48,12 @@ def token_from_path(path: str | None) -> str | None:
     if not path:
         return None
     m = TOKEN_RE.match(path.partition("?")[0])
+    return m.group(1) if m else None
+
+
+def session_key_from_path(path: str | None) -> str | None:
+    """The per-connection session key in a websocket path ``/s/<key>``, or None."""
+    if not path:
+        return None
+    m = SESSION_KEY_RE.match(path.partition("?")[0])
     return m.group(1) if m else None

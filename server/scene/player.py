@@ -32,8 +32,11 @@ class EpisodePlayer:
         fps: frames per second sent to the client.
         time_scale: >1 plays faster than real time (tests only; participants see real speed).
         trail: scene name of a line drawn behind the robot, or None for no trail.
-        on_done: called from the player thread with ``True`` when the end was reached,
-            ``False`` when stopped early.
+        on_done: called from the player thread with ``True`` when the end was reached (also
+            after :meth:`skip`), ``False`` when stopped early.
+
+    While it plays, :attr:`speedup` (1, 2, 4: the participant's fast-forward) may change and
+    :meth:`skip` jumps to the end; :attr:`watched` then says how the replay was seen.
     """
 
     def __init__(self, client: viser.ClientHandle, robot: viser.SceneNodeHandle,
@@ -50,8 +53,12 @@ class EpisodePlayer:
         self.fps, self.time_scale, self.z = fps, time_scale, z
         self.trail, self.trail_color, self.on_done = trail, trail_color, on_done
         self._stop = threading.Event()
+        self._skip = threading.Event()
         self._thread: threading.Thread | None = None
         self.finished = False
+        self.speedup = 1.0  # participant's fast-forward, on top of time_scale
+        self.max_speedup = 1.0  # the fastest speed-up any frame was played at
+        self.skipped = False
 
     @property
     def duration(self) -> float:
@@ -73,6 +80,19 @@ class EpisodePlayer:
         """Stop early (the ``on_done`` callback still runs, with ``False``)."""
         self._stop.set()
 
+    def skip(self) -> None:
+        """Jump to the end: the last pose and the whole trail are shown, ``on_done(True)``."""
+        self.skipped = True
+        self._skip.set()
+
+    @property
+    def watched(self) -> str:
+        """How the replay was seen: ``full`` (real speed to the end), ``fast`` (to the end,
+        partly fast-forwarded) or ``skipped`` (the rest jumped over)."""
+        if self.skipped:
+            return "skipped"
+        return "full" if self.max_speedup <= 1.0 else "fast"
+
     def join(self, timeout: float | None = None) -> None:
         if self._thread is not None:
             self._thread.join(timeout)
@@ -92,29 +112,44 @@ class EpisodePlayer:
                     thickness=0.04)
         self.client.flush()
 
+    def _trail_until(self, t: float, pose: np.ndarray) -> np.ndarray | None:
+        """Control-step poses up to simulated time ``t`` (plus ``pose`` between two steps)."""
+        if self.trail is None:
+            return None
+        n = min(int(t / self.dt + 1e-9) + 1, len(self.poses))
+        trail = self.poses[:n, :2]
+        if not np.allclose(trail[-1], pose[:2]):
+            trail = np.vstack([trail, pose[None, :2]])
+        return trail
+
     def _run(self) -> None:
-        times = self.frame_times()
-        frames = interpolate_poses(self.poses, self.dt, times)
+        # Simulated time advances by (time_scale x speedup) / fps per frame; the speed-up is
+        # read every frame, so fast-forward applies from the next frame on.
         period = 1.0 / self.fps
+        t_sim, k = 0.0, 0
         t0 = time.monotonic()
         completed = False
         try:
-            for k, pose in enumerate(frames):
-                if self._stop.is_set():
+            while not self._stop.is_set():
+                if self._skip.is_set():
+                    t_sim = self.duration
+                pose = interpolate_poses(self.poses, self.dt, np.array([t_sim]))[0]
+                self._show(pose, self._trail_until(t_sim, pose))
+                if t_sim >= self.duration:
+                    completed = True
                     break
-                trail = None
-                if self.trail is not None:  # control-step poses so far, not every frame
-                    n = min(int(times[k] / self.dt + 1e-9) + 1, len(self.poses))
-                    trail = self.poses[:n, :2]
-                    if not np.allclose(trail[-1], pose[:2]):  # between two steps
-                        trail = np.vstack([trail, pose[None, :2]])
-                self._show(pose, trail)
                 # Sleep to the frame's wall-clock slot (no drift from send time).
-                delay = t0 + (k + 1) * period - time.monotonic()
-                if delay > 0 and self._stop.wait(delay):
-                    break
-            else:
-                completed = True
+                k += 1
+                delay = t0 + k * period - time.monotonic()
+                if delay > 0 and self._wait(delay):
+                    if self._stop.is_set():
+                        break
+                speedup = max(1.0, float(self.speedup))
+                if not self._skip.is_set():
+                    self.max_speedup = max(self.max_speedup, speedup)
+                t_sim += self.time_scale * speedup * period
+                if t_sim > self.duration - 1e-9:  # no extra frame from rounding
+                    t_sim = self.duration
         except Exception:  # a client that disconnects mid-replay must not kill the server
             log.exception("episode player stopped by an error")
         self.finished = completed
@@ -123,3 +158,13 @@ class EpisodePlayer:
                 self.on_done(completed)
             except Exception:
                 log.exception("episode player on_done callback failed")
+
+    def _wait(self, delay: float) -> bool:
+        """Sleep ``delay`` s; True early when stopped or skipped."""
+        deadline = time.monotonic() + delay
+        while True:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return False
+            if self._stop.wait(min(left, 0.05)) or self._skip.is_set():
+                return True

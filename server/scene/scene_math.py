@@ -19,7 +19,13 @@ N_SPEED_KEYS = 4
 # hotkey -> m/s while drawing: keys 1-4 split the participant's speed range evenly
 SPEED_KEYS = {str(i + 1): round(SPEED_MIN + i * (SPEED_MAX - SPEED_MIN) / (N_SPEED_KEYS - 1), 2)
               for i in range(N_SPEED_KEYS)}
-SPEED_STEP = 0.01  # m/s, the slider's step
+SPEED_STEP = 0.01  # m/s, the slider's step and one press of a fine-speed key
+# (decision) fine speed while drawing, as continuous as the paper's VR trigger: each key press
+# (and each auto-repeat of a held key) steps the speed by SPEED_STEP. Z/X sit under the left
+# hand beside the mouse and move no camera (W/A/S/D/Q/E and the arrow keys do).
+SPEED_DOWN_KEY, SPEED_UP_KEY = "Z", "X"
+DEFAULT_SPEED = SPEED_KEYS["2"]  # (decision) m/s, every demonstration starts at this speed
+REPLAY_SPEEDUPS = (1, 2, 4)  # the participant's fast-forward choices
 VIEWS = {"overview": "Overview", "top": "Top-down", "human": "Human's eye view"}
 EYE_HEIGHT = 1.6  # m, camera height of the human's eye view
 EYE_FORWARD = 0.25  # m, eye ahead of the human's centre (past the figure's nose)
@@ -89,27 +95,146 @@ class CameraPose:
     up: tuple[float, float, float] = (0.0, 0.0, 1.0)
 
 
+PANEL_PX = 400  # (decision) px the side panel covers at the right (control_width "large",
+# measured in viser 1.1.1 at 1024 and 1280 px wide); presets frame the scene beside it
+FRAME_MARGIN = 0.06  # of the half-screen kept free around the framed scene
+
+
 def camera_preset(view: str, layout: Layout, scenario: Scenario, aspect: float = 1.6,
-                  fov: float = math.radians(75.0)) -> CameraPose:
-    """The camera of preset ``view`` (``overview``, ``top`` or ``human``) for a scenario."""
+                  fov: float = math.radians(75.0), width_px: int | None = None) -> CameraPose:
+    """The camera of preset ``view`` (``overview``, ``top`` or ``human``) for a scenario.
+
+    Overview and top-down frame the whole floor, the robot, the person (head included) and the
+    goal in the part of the screen the panel leaves free (``width_px`` wide in all, the panel
+    :data:`PANEL_PX` of it; unknown width: 1280 px).
+    """
     x0, y0, x1, y1 = layout.bounds
     cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
     w, h = x1 - x0, y1 - y0
-    half = math.tan(fov / 2)
-    if view == "top":
-        # Fit the whole floor with a margin; the tiny y offset keeps +y up on the screen.
-        dist = 1.2 * max(h / 2 / half, w / 2 / (half * aspect))
-        return CameraPose((cx, cy - 1e-3, dist), (cx, cy, 0.0))
+    free = max(0.45, 1.0 - PANEL_PX / float(width_px or 1280))
     if view == "human":
         hx, hy, yaw = scenario.human
         c, s = math.cos(yaw), math.sin(yaw)
         # Just in front of the figure's nose (0.21 m), so the figure itself is not in view.
         eye = (hx + EYE_FORWARD * c, hy + EYE_FORWARD * s, EYE_HEIGHT)
         return CameraPose(eye, (hx + 2.0 * c, hy + 2.0 * s, 0.9))
-    if view == "overview":
+    if view == "top":
+        # Straight down; the tiny y offset keeps +y up on the screen.
+        pos, look = np.array([cx, cy - 1e-3, max(w, h)]), np.array([cx, cy, 0.0])
+    elif view == "overview":
         span = max(w, h)
-        return CameraPose((cx, y0 - 0.45 * span, 0.7 * span + 1.0), (cx, cy, 0.0))
-    raise ValueError(f"unknown view {view!r}; available: {', '.join(VIEWS)}")
+        back = (y1 + 0.45 * span) if overview_side(scenario) > 0 else (y0 - 0.45 * span)
+        pos, look = np.array([cx, back, 0.7 * span + 1.0]), np.array([cx, cy, 0.0])
+    else:
+        raise ValueError(f"unknown view {view!r}; available: {', '.join(VIEWS)}")
+    corners = [(x, y, z) for x in (x0, x1) for y in (y0, y1) for z in (0.0, 0.3)]
+    keep = corners + [(*scenario.human[:2], EYE_HEIGHT), (*scenario.goal, 0.4)]
+    pos, look = frame_points(pos, look, np.array(keep, np.float64), fov, aspect, free)
+    return CameraPose(tuple(map(float, pos)), tuple(map(float, look)))
+
+
+def project_ndc(pos: np.ndarray, look: np.ndarray, pts: np.ndarray, fov: float,
+                aspect: float) -> np.ndarray:
+    """Normalised screen coordinates ``(N, 2)`` (-1..1, y up) of world points for a z-up
+    camera at ``pos`` looking at ``look``; points behind the camera get inf."""
+    f = look - pos
+    f = f / np.linalg.norm(f)
+    r = np.cross(f, [0.0, 0.0, 1.0])
+    r = r / np.linalg.norm(r)
+    u = np.cross(r, f)
+    d = pts - pos
+    z = d @ f
+    half = math.tan(fov / 2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out = np.column_stack([(d @ r) / (z * half * aspect), (d @ u) / (z * half)])
+    out[z <= 1e-6] = np.inf
+    return out
+
+
+def frame_points(pos: np.ndarray, look: np.ndarray, pts: np.ndarray, fov: float,
+                 aspect: float, free: float) -> tuple[np.ndarray, np.ndarray]:
+    """Move the camera back along its view line until ``pts`` fit the left ``free`` part of
+    the screen (with a margin), then slide camera and target together so they sit centred
+    there. The view direction never changes."""
+    f = look - pos
+    r = np.cross(f, [0.0, 0.0, 1.0])
+    r /= np.linalg.norm(r)
+    u = np.cross(r, f / np.linalg.norm(f))
+    half = math.tan(fov / 2)
+    pos = look + (pos - look) * 0.25  # from close by, outwards in small steps: the tightest fit
+    for _ in range(120):
+        ndc = project_ndc(pos, look, pts, fov, aspect)
+        if np.all(np.isfinite(ndc)):
+            wx = (ndc[:, 0].max() - ndc[:, 0].min()) / 2
+            wy = (ndc[:, 1].max() - ndc[:, 1].min()) / 2
+            if wx <= free - FRAME_MARGIN and wy <= 1 - FRAME_MARGIN:
+                break
+        pos = look + (pos - look) * 1.03
+    for _ in range(6):  # slide: a shift of s metres moves a point at depth z by s/(z*half)
+        ndc = project_ndc(pos, look, pts, fov, aspect)
+        depth = float(np.mean((pts - pos) @ ((look - pos) / np.linalg.norm(look - pos))))
+        dx = (ndc[:, 0].max() + ndc[:, 0].min()) / 2 - (free - 1.0)
+        dy = (ndc[:, 1].max() + ndc[:, 1].min()) / 2
+        shift = r * dx * depth * half * aspect + u * dy * depth * half
+        pos, look = pos + shift, look + shift
+    return pos, look
+
+
+def overview_side(scenario: Scenario) -> float:
+    """-1 to look from the south, +1 from the north: the side the person faces, so that the
+    default overview shows their front (a person facing north is seen from the north)."""
+    return 1.0 if math.sin(scenario.human[2]) > 0.3 else -1.0
+
+
+def step_speed(speed: float, steps: int) -> float:
+    """``speed`` moved by ``steps`` fine steps, kept within the participant's range."""
+    return round(min(SPEED_MAX, max(SPEED_MIN, speed + steps * SPEED_STEP)), 2)
+
+
+def turn_head(eye: tuple[float, float, float], look_at: tuple[float, float, float],
+              angle: float) -> tuple[float, float, float]:
+    """The look-at point turned by ``angle`` (rad, counter-clockwise) about the eye's vertical
+    axis: a head turn from the human's eye point."""
+    dx, dy = look_at[0] - eye[0], look_at[1] - eye[1]
+    c, s = math.cos(angle), math.sin(angle)
+    return (eye[0] + c * dx - s * dy, eye[1] + s * dx + c * dy, look_at[2])
+
+
+def view_of_camera(position: np.ndarray, look_at: np.ndarray, layout: Layout,
+                   scenario: Scenario, aspect: float = 1.6, width_px: int | None = None) -> str:
+    """The view a camera pose really is: a preset's name when the camera sits at that preset's
+    eye point (a head turn keeps the human's eye point), else ``free`` (turned or zoomed by
+    the participant)."""
+    pos = np.asarray(position, np.float64)
+    for name in VIEWS:
+        cam = camera_preset(name, layout, scenario, aspect=aspect, width_px=width_px)
+        tol = 0.15 if name == "human" else 0.25 * max(1.0, float(np.linalg.norm(
+            np.subtract(cam.position, cam.look_at))) / 4)
+        if np.linalg.norm(pos - np.asarray(cam.position)) <= tol:
+            if name == "human" or np.linalg.norm(np.asarray(look_at) - cam.look_at) <= tol:
+                return name
+    return "free"
+
+
+def band_mesh(points: np.ndarray, half_width: float, z: float = 0.006
+              ) -> tuple[np.ndarray, np.ndarray] | None:
+    """A flat strip ``half_width`` either side of the path ``[x, y, ...]``: vertices
+    ``(2N, 3)`` and faces ``(2(N-1), 3)``, or None for fewer than 2 points. It shows the floor
+    the robot's body sweeps, so clearance can be judged while drawing."""
+    p = np.asarray(points, np.float64)
+    p = p.reshape(len(p), -1)[:, :2]
+    if len(p) < 2:
+        return None
+    d = np.gradient(p, axis=0)
+    n = np.column_stack([-d[:, 1], d[:, 0]])
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-9)
+    left, right = p + half_width * n, p - half_width * n
+    verts = np.empty((2 * len(p), 3))
+    verts[0::2, :2], verts[1::2, :2], verts[:, 2] = left, right, z
+    i = np.arange(len(p) - 1)
+    faces = np.concatenate([np.column_stack([2 * i, 2 * i + 1, 2 * i + 2]),
+                            np.column_stack([2 * i + 1, 2 * i + 3, 2 * i + 2])])
+    return verts, faces.astype(np.int32)
 
 
 def interpolate_poses(poses: np.ndarray, dt: float, times: np.ndarray) -> np.ndarray:

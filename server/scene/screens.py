@@ -11,7 +11,8 @@ from collections.abc import Callable
 import viser
 from viser._gui_handles import GuiModalHandle  # not re-exported by viser 1.1.1
 
-from server.scene.scene_math import SPEED_KEYS
+from demos.processing import GOAL_TOLERANCE
+from server.scene.scene_math import SPEED_DOWN_KEY, SPEED_KEYS, SPEED_STEP, SPEED_UP_KEY
 from study.protocol import DemonstrationPlan
 from study.questionnaires import LIKERT, Questionnaire
 
@@ -34,16 +35,21 @@ INSTRUCTIONS_TEXT = f"""\
 You will see a **robot** (dark disc, white mark at its front), a **person** (coloured figure,
 the arrow and nose show where they look) and a **green cone**, the robot's goal.
 
-1. **Drag on the floor** from the robot to the goal to draw the path the robot should take.
-   You can draw in several strokes; *Undo last stroke* removes the last one. A click on the
-   floor adds a single waypoint.
-2. **Speed**: press keys **{_SLOW}**-**{_FAST}** while drawing
-   ({_SLOW} = {SPEED_KEYS[_SLOW]:.2f} m/s, slow ... {_FAST} = {SPEED_KEYS[_FAST]:.2f} m/s, fast)
-   or set the slider between strokes. The path is coloured by speed: blue slow, red fast.
-3. Press **Watch replay** to see the robot drive your path, then **Keep** it or **Redo** it.
+1. **Drag on the floor** from the robot to the green cone to draw the path the robot should
+   take; end it at the cone (within {GOAL_TOLERANCE:.1f} m). You can draw in several strokes;
+   *Undo last stroke* removes the last one. A click on the floor adds a single waypoint. The
+   shaded band around the line is the floor the robot's body will cover.
+2. **Speed**: while drawing, hold **{SPEED_DOWN_KEY}** (slower) or **{SPEED_UP_KEY}** (faster):
+   each step is {SPEED_STEP:.2f} m/s. Keys **{_SLOW}**-**{_FAST}** jump to fixed speeds
+   ({_SLOW} = {SPEED_KEYS[_SLOW]:.2f} m/s, slow ... {_FAST} = {SPEED_KEYS[_FAST]:.2f} m/s, fast).
+   The slider sets the speed between strokes. The path is coloured by speed: blue slow, red
+   fast (legend in the panel).
+3. Press **Watch replay** to see the robot drive your path (2× and 4× speed it up, *Skip to
+   the end* jumps there), then **Keep** it or **Redo** it. If a path cannot be used, the panel
+   says why and red numbered rings mark the spots.
 
-Change the camera with *Overview*, *Top-down* and *Human's eye view*, or drag outside the floor
-to turn it."""
+Change the camera with *Overview*, *Top-down* and *Human's eye view* (there, turn the head
+left and right), or drag outside the floor to turn it. *How it works* reopens this text."""
 
 
 def panel_note(client: viser.ClientHandle, text: str) -> viser.GuiMarkdownHandle:
@@ -55,7 +61,7 @@ def message(client: viser.ClientHandle, title: str, text: str) -> GuiModalHandle
     """A modal with only a text (invalid link, thank-you, declined consent); the panel is
     cleared, so nothing else remains on the screen."""
     client.gui.reset()
-    panel_note(client, f"**{title}**")
+    panel_note(client, "**Robot navigation study**")  # the title once, in the modal
     modal = client.gui.add_modal(title)
     with modal:
         client.gui.add_markdown(text)
@@ -64,12 +70,16 @@ def message(client: viser.ClientHandle, title: str, text: str) -> GuiModalHandle
 
 def session_code(client: viser.ClientHandle, on_code: Callable[[str], None],
                  error: str | None = None) -> GuiModalHandle:
-    """Ask for the session code (the invite token) when the link did not carry it."""
-    modal = client.gui.add_modal("Session code")
+    """The page was opened without a personal link: point to the invite link first; the long
+    code in it can still be pasted (never typed: it has 43 characters)."""
+    modal = client.gui.add_modal("Please open your invite link")
     with modal:
         client.gui.add_markdown(
             (f"**{error}**\n\n" if error else "")
-            + "Enter the session code from your invitation to continue.")
+            + "This page needs your **personal invite link**: open the link from your "
+            "invitation (e-mail or the experimenter's sheet), or ask the experimenter to open "
+            "it for you on this device.\n\nIf you were given the link's code instead, paste "
+            "it here:")
         code = client.gui.add_text("Session code", initial_value="")
         go = client.gui.add_button("Continue")
 
@@ -102,11 +112,13 @@ def consent(client: viser.ClientHandle, on_agree: Callable[[], None],
     return modal
 
 
-def instructions(client: viser.ClientHandle, on_start: Callable[[], None]) -> GuiModalHandle:
+def instructions(client: viser.ClientHandle, on_start: Callable[[], None], *,
+                 button: str = "Start") -> GuiModalHandle:
+    """The instructions; also reopened from the drawing panel (then ``button`` says so)."""
     modal = client.gui.add_modal("How it works")
     with modal:
         client.gui.add_markdown(INSTRUCTIONS_TEXT)
-        start = client.gui.add_button("Start")
+        start = client.gui.add_button(button)
 
     @start.on_click
     def _(_: viser.GuiEvent) -> None:

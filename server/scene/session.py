@@ -9,23 +9,36 @@ resumes where the participant was. All writes go through ``server.services``.
 from __future__ import annotations
 
 import logging
+import math
 import threading
-from dataclasses import dataclass
 
 import viser
-from viser._gui_handles import GuiProgressBarHandle  # not re-exported by viser 1.1.1
 
-from demos.processing import SPEED_MAX, SPEED_MIN, DemoRejected, ProcessedDemo, process_stroke
+from demos.processing import DemoRejected, ProcessedDemo, process_stroke
 from demos.stroke import Stroke
 from server.db import session_scope
-from server.errors import AppError
+from server.errors import AppError, NotFound
 from server.models import Participant
 from server.scene import screens
 from server.scene.demo_progress import DemoProgress, load_demo_progress
 from server.scene.drawing import Drawing
+from server.scene.keys import SessionKeys
+from server.scene.panel import (
+    REPLAY_SPEED_LABELS,
+    DrawingPanel,
+    add_speed_commands,
+    build_panel,
+    speed_text,
+)
 from server.scene.player import EpisodePlayer
-from server.scene.scene_math import SPEED_KEYS, SPEED_STEP, VIEWS, camera_preset
-from server.scene.stage import Stage, build_stage
+from server.scene.scene_math import (
+    DEFAULT_SPEED,
+    VIEWS,
+    camera_preset,
+    turn_head,
+    view_of_camera,
+)
+from server.scene.stage import Stage, build_stage, mark_problems
 from server.services import demos, participants, sessions, surveys
 from sim.layout import get_layout
 from sim.robot import DT
@@ -33,29 +46,13 @@ from study.questionnaires import DEMO_INTERFACE
 
 log = logging.getLogger(__name__)
 
-INVALID_LINK = ("This link is not valid. It may be mistyped, or the participation it belonged "
-                "to has ended. Please contact the experimenter.")
-THANKS = ("**Thank you!** Your demonstrations and answers are saved. You can close this page "
-          "now.")
+INVALID_LINK = ("This link is no longer valid. It may be mistyped, or the participation it "
+                "belonged to has ended. Please contact the experimenter.")
+THANKS = "Your demonstrations and answers are saved. You can close this page now."
 TRAIL = "/replay/trail"
-
-
-@dataclass
-class DrawingPanel:
-    """GUI handles of the drawing screen (built once per client, updated per pair)."""
-
-    title: viser.GuiMarkdownHandle
-    progress: GuiProgressBarHandle
-    hint: viser.GuiMarkdownHandle
-    speed: viser.GuiSliderHandle
-    view: viser.GuiButtonGroupHandle
-    undo: viser.GuiButtonHandle
-    clear: viser.GuiButtonHandle
-    replay: viser.GuiButtonHandle
-    status: viser.GuiMarkdownHandle
-    keep: viser.GuiButtonHandle
-    redo: viser.GuiButtonHandle
-    again: viser.GuiButtonHandle
+WATCH_EVERY = 2.0  # (decision) s between checks that the participant still exists (withdrawal)
+HEAD_TURN = math.radians(30.0)  # one press of a head-turn button in the human's eye view
+_WATCHED_RANK = {"skipped": 0, "fast": 1, "full": 2}
 
 
 class DemoSession:
@@ -68,8 +65,8 @@ class DemoSession:
     """
 
     def __init__(self, client: viser.ClientHandle, db_url: str, *,
-                 time_scale: float = 1.0) -> None:
-        self.client, self.db_url, self.time_scale = client, db_url, time_scale
+                 time_scale: float = 1.0, keys: SessionKeys | None = None) -> None:
+        self.client, self.db_url, self.time_scale, self.keys = client, db_url, time_scale, keys
         self.participant_id: int | None = None
         self.session_id: int | None = None
         self.state = "identifying"
@@ -79,11 +76,15 @@ class DemoSession:
         self.player: EpisodePlayer | None = None
         self.demo: ProcessedDemo | None = None
         self.stroke: Stroke | None = None
+        self.rejection: DemoRejected | None = None
+        self.watched: str | None = None  # how this demo's replay was seen (best of all plays)
         self.view = "overview"
+        self.camera_pose = None  # the CameraPose last sent (tests wait for the browser there)
         self.pair: tuple[str, int] | None = None
         self._lock = threading.RLock()  # state changes: GUI callbacks run in a thread pool
+        self._closed = threading.Event()
 
-    # -- identification and consent ------------------------------------------------------------
+    # -- identification, consent, withdrawal ---------------------------------------------------
     def identify(self, token: str | None) -> None:
         """Start for the participant of ``token``; unknown or withdrawn: a message, nothing else."""
         participant = None
@@ -91,23 +92,74 @@ class DemoSession:
             with session_scope(self.db_url) as db:
                 participant = participants.participant_for_token(db, token)
         if participant is None or participant.withdrawn_at is not None:
-            self.state = "invalid"
-            screens.message(self.client, "Link not valid", INVALID_LINK)
+            self._invalid()
             return
+        self.start_for(participant)
+
+    def start_for(self, participant: Participant) -> None:
+        """Start for an identified participant (from the invite token or a session key)."""
         self.participant_id = participant.id
+        threading.Thread(target=self._watch, name="scene-watch", daemon=True).start()
         screens.panel_note(self.client, "**Robot navigation study**")
+        if self.keys is not None:  # the page keeps this key for a reload, not the invite token
+            self.client.gui.add_html(f'<div id="navstudy-session" data-key='
+                                     f'"{self.keys.issue(participant.id)}" hidden></div>')
         if participant.consent_at is None:
             self.state = "consent"
             screens.consent(self.client, self._agreed, self._declined)
         else:
             self._after_consent(show_instructions=True)
 
+    def _invalid(self) -> None:
+        self.state = "invalid"
+        screens.message(self.client, "Link no longer valid", INVALID_LINK)
+
+    def _watch(self) -> None:
+        # Withdrawal deletes the participant's rows while they may be connected: poll, so the
+        # scene shows the invalid-link screen instead of letting them draw for nothing. One
+        # primary-key lookup per client every WATCH_EVERY s costs nothing next to a replay.
+        while not self._closed.wait(WATCH_EVERY):
+            if self.state in ("invalid", "done", "declined"):
+                return
+            if not self.alive():
+                return
+
+    def alive(self) -> bool:
+        """Whether the participant still exists; if not, the invalid-link screen (once)."""
+        if self.participant_id is None:
+            return False
+        with session_scope(self.db_url) as db:
+            p = db.get(Participant, self.participant_id)
+            ok = p is not None and p.withdrawn_at is None
+        if not ok:
+            self._withdrawn()
+        return ok
+
+    def _withdrawn(self) -> None:
+        with self._lock:
+            if self.state == "invalid":
+                return
+            log.info("scene: participant of client %d is gone (withdrawn)", self.client.client_id)
+            if self.player is not None:
+                self.player.stop()
+                self.player = None
+            self._teardown_stage()
+            self.panel = None
+            self.session_id = None  # its rows are gone with the participant
+            if self.keys is not None:
+                self.keys.forget(self.participant_id)
+            self._invalid()
+
     def _participant(self, db) -> Participant:
         return participants.get_participant(db, self.participant_id)
 
     def _agreed(self) -> None:
-        with session_scope(self.db_url) as db:
-            participants.record_consent(db, participant=self._participant(db))
+        try:
+            with session_scope(self.db_url) as db:
+                participants.record_consent(db, participant=self._participant(db))
+        except NotFound:
+            self._withdrawn()
+            return
         self._after_consent(show_instructions=True)
 
     def _declined(self) -> None:
@@ -127,7 +179,7 @@ class DemoSession:
             return
         with session_scope(self.db_url) as db:
             self.session_id = sessions.start_session(db, participant=self._participant(db),
-                                                 kind="demonstration").id
+                                                     kind="demonstration").id
         if progress.current is None:
             self._questionnaire()
         elif show_instructions:
@@ -139,7 +191,11 @@ class DemoSession:
     # -- pairs and drawing --------------------------------------------------------------------
     def _next_pair(self) -> None:
         """Show the first pair that still needs demos (from the DB), or the questionnaire."""
-        progress = self._progress()
+        try:
+            progress = self._progress()
+        except NotFound:
+            self._withdrawn()
+            return
         with self._lock:
             if progress.current is None:
                 self._teardown_stage()
@@ -148,17 +204,21 @@ class DemoSession:
             layout_name, scenario_id = progress.current
             layout = get_layout(layout_name)
             if self.pair != progress.current:
+                if self.pair is not None and self.pair[0] != layout_name:
+                    self.client.add_notification(
+                        f"Now: the {layout_name}", f"The next situations are in the "
+                        f"{layout_name}.", color="blue", auto_close_seconds=6.0)
                 self._teardown_stage()
                 self.stage = build_stage(self.client, layout, layout.scenario(scenario_id))
                 self.drawing = Drawing(self.client, self.stage.floor, layout,
-                                       speed=SPEED_KEYS["2"], view=lambda: self.view,
+                                       speed=DEFAULT_SPEED, view=self._camera_view,
                                        on_change=self._path_changed)
                 if self.panel is None:
-                    self.panel = self._build_panel()
+                    self.panel = build_panel(self.client.gui)
+                    self._wire(self.panel)
                 self.pair = progress.current
                 self._set_view("overview")
             assert self.panel is not None and self.drawing is not None
-            self.drawing.speed = float(self.panel.speed.value)
             scenario = layout.scenario(scenario_id)
             self.panel.title.content = (
                 f"**{progress.label()}**  \n<span style='color:{scenario.color}'>&#9679;</span> "
@@ -166,92 +226,120 @@ class DemoSession:
             self.panel.progress.value = progress.percent
             self._start_drawing()
 
-    def _build_panel(self) -> DrawingPanel:
+    def _wire(self, panel: DrawingPanel) -> None:
         gui = self.client.gui
-        title = gui.add_markdown("")
-        progress = gui.add_progress_bar(0.0)
-        keys = f"{min(SPEED_KEYS)}-{max(SPEED_KEYS)}"
-        hint = gui.add_markdown("Drag on the floor from the robot to the green goal. Keys "
-                                f"**{keys}** set the speed while you draw (blue slow, red fast).")
-        speed = gui.add_slider("Speed (m/s)", min=SPEED_MIN, max=SPEED_MAX, step=SPEED_STEP,
-                               initial_value=SPEED_KEYS["2"])
-        view = gui.add_button_group("View", list(VIEWS.values()))
-        undo = gui.add_button("Undo last stroke")
-        clear = gui.add_button("Clear path")
-        replay = gui.add_button("Watch replay", color="blue")
-        status = gui.add_markdown("")
-        keep = gui.add_button("Keep", color="green", visible=False)
-        redo = gui.add_button("Redo", color="red", visible=False)
-        again = gui.add_button("Watch again", visible=False)
-        panel = DrawingPanel(title, progress, hint, speed, view, undo, clear, replay, status,
-                             keep, redo, again)
 
-        @speed.on_update
+        @panel.speed.on_update
         async def _(_: viser.GuiEvent) -> None:
-            if self.drawing is not None:
-                self.drawing.speed = float(speed.value)
+            self._set_speed(float(panel.speed.value), move_slider=False)
 
-        for key, value in SPEED_KEYS.items():
-            command = gui.add_command(f"Speed {value:.2f} m/s", hotkey=key)
+        add_speed_commands(gui, self._set_speed,
+                           lambda: self.drawing.speed if self.drawing else DEFAULT_SPEED)
 
-            # async like the drag callback, so a key pressed mid-drag applies from that point.
-            async def set_speed(_: viser.CommandEvent, value: float = value) -> None:
-                if self.drawing is not None and self.state == "drawing":
-                    self.drawing.speed = value
-                    speed.value = value
-
-            command.on_trigger(set_speed)
-
-        @view.on_click
+        @panel.view.on_click
         def _(_: viser.GuiEvent) -> None:
-            name = next(k for k, v in VIEWS.items() if v == view.value)
-            self._set_view(name)
+            self._set_view(next(k for k, v in VIEWS.items() if v == panel.view.value))
 
-        undo.on_click(lambda _: self.drawing.undo() if self.state == "drawing" else None)
-        clear.on_click(lambda _: self.drawing.clear() if self.state == "drawing" else None)
-        replay.on_click(lambda _: self._replay())
-        keep.on_click(lambda _: self._keep())
-        redo.on_click(lambda _: self._redo())
-        again.on_click(lambda _: self._watch_again())
-        return panel
+        panel.turn_left.on_click(lambda _: self._turn_head(HEAD_TURN))
+        panel.turn_right.on_click(lambda _: self._turn_head(-HEAD_TURN))
+        panel.undo.on_click(lambda _: self.drawing.undo() if self.state == "drawing" else None)
+        panel.clear.on_click(lambda _: self.drawing.clear() if self.state == "drawing" else None)
+        panel.replay.on_click(lambda _: self._replay())
+
+        @panel.replay_speed.on_click
+        def _(_: viser.GuiEvent) -> None:
+            if self.player is not None:
+                self.player.speedup = REPLAY_SPEED_LABELS[panel.replay_speed.value]
+
+        panel.skip.on_click(lambda _: self.player.skip() if self.player is not None else None)
+        panel.keep.on_click(lambda _: self._keep())
+        panel.redo.on_click(lambda _: self._redo())
+        panel.again.on_click(lambda _: self._watch_again())
+        panel.help.on_click(lambda _: screens.instructions(self.client, lambda: None,
+                                                           button="Back to drawing"))
+
+    def _set_speed(self, value: float, *, move_slider: bool = True) -> None:
+        if self.drawing is None or self.state != "drawing" or self.panel is None:
+            return
+        self.drawing.speed = value
+        self.panel.speed_now.content = speed_text(value)
+        if move_slider:
+            self.panel.speed.value = value
 
     def _set_view(self, name: str) -> None:
         if self.stage is None:
             return
         self.view = name
         cam = camera_preset(name, self.stage.layout, self.stage.scenario,
-                            aspect=self.client.camera.aspect or 1.6)
+                            aspect=self.client.camera.aspect or 1.6,
+                            width_px=self.client.camera.image_width or None)
+        self.camera_pose = cam
         with self.client.atomic():
             self.client.camera.up_direction = cam.up
             self.client.camera.position = cam.position
             self.client.camera.look_at = cam.look_at
+        if self.panel is not None:
+            self.panel.view.label = f"View: {VIEWS[name]}"  # the active one, marked
+            self.panel.turn_left.visible = self.panel.turn_right.visible = name == "human"
+
+    def _turn_head(self, angle: float) -> None:
+        """Look around from the human's eye point (as turning one's head in VR)."""
+        if self.stage is None or self.view != "human":
+            return
+        eye = tuple(self.client.camera.position)
+        look = turn_head(eye, tuple(self.client.camera.look_at), angle)
+        self.client.camera.look_at = look
+
+    def _camera_view(self) -> str:
+        """The view the camera really is in now (recorded with every drawn point)."""
+        st = self.stage
+        if st is None:
+            return self.view
+        cam = self.client.camera
+        return view_of_camera(cam.position, cam.look_at, st.layout, st.scenario,
+                              aspect=cam.aspect or 1.6, width_px=cam.image_width or None)
 
     def _start_drawing(self) -> None:
         assert self.panel is not None and self.drawing is not None and self.stage is not None
         self.state = "drawing"
+        self.watched, self.rejection = None, None
         self.stage.reset_robot()
+        mark_problems(self.client, [])
         self.drawing.clear()
+        self.drawing.rejected_points = 0
+        self._set_speed(DEFAULT_SPEED)  # every demonstration starts at the study's default
         self.panel.status.content = ""
         # Listening first, then the controls: by the time the browser shows them (messages
         # arrive in order), the floor already takes drags.
         self.drawing.enable()
-        self._show_draw_controls(True)
+        self._show(drawing=True)
 
-    def _show_draw_controls(self, drawing: bool, review: bool = False) -> None:
+    def _show(self, *, drawing: bool = False, replay: bool = False, review: bool = False,
+              rejected: bool = False) -> None:
+        """Show the controls of one phase (none at all while computing)."""
         p = self.panel
         assert p is not None
-        for h in (p.undo, p.clear, p.replay, p.speed, p.hint):
+        for h in p.drawing_controls():
             h.visible = drawing
-        p.keep.visible = review
-        p.again.visible = review
-        p.redo.visible = not drawing
+        p.replay_speed.visible = p.skip.visible = replay
+        p.keep.visible = p.again.visible = review
+        p.redo.visible = review or rejected
 
     def _path_changed(self) -> None:
-        if self.panel is not None and self.drawing is not None:
-            self.panel.replay.disabled = len(self.drawing.points()) < 2
+        if self.panel is None or self.drawing is None:
+            return
+        n = len(self.drawing.points())
+        self.panel.replay.disabled = n < 2
+        self.panel.undo.disabled = self.panel.clear.disabled = n == 0
+        off = self.drawing.rejected_points
+        if off and self.state == "drawing":
+            self.panel.status.content = (
+                f"{off} pointer position(s) off the floor were left out of your path.")
 
     # -- replay, keep, redo -------------------------------------------------------------------
     def _replay(self) -> None:
+        if not self.alive():
+            return
         with self._lock:
             if self.state != "drawing" or self.drawing is None or self.pair is None:
                 return
@@ -261,42 +349,54 @@ class DemoSession:
                 return
             self.state = "processing"
             self.drawing.disable()  # no drawing while the robot drives
-            self._show_draw_controls(False)
+            self._show()  # nothing to press while computing
             self.panel.status.content = "Computing the robot's trajectory ..."
             self.stroke = Stroke(layout=self.pair[0], scenario=self.pair[1],
                                  points=pts.tolist(), view=self.drawing.view())
+        off = self.drawing.rejected_points
+        dropped = (f" ({off} pointer position(s) off the floor were left out.)" if off else "")
         try:
-            self.demo = process_stroke(self.stroke)  # pure; the same processing as Keep
+            # pure; the same processing as Keep, plus the scene's end-at-the-cone rule
+            self.demo = process_stroke(self.stroke, require_goal=True)
         except DemoRejected as rejection:
             self.state = "rejected"
-            self.demo = None
-            self.panel.status.content = f"**This path cannot be used.** {rejection.reason}"
-            self.client.add_notification("Path rejected", rejection.reason, color="red",
-                                         auto_close_seconds=8.0)
+            self.demo, self.rejection = None, rejection
+            items = "\n".join(f"{i}. {p.reason}" for i, p in enumerate(rejection.problems, 1))
+            self.panel.status.content = (f"**This path cannot be used.** The numbered red "
+                                         f"marks show where:\n\n{items}{dropped}")
+            mark_problems(self.client, [p.where for p in rejection.problems])
+            self.client.add_notification(
+                "Path rejected", f"{len(rejection.problems)} problem(s): see the panel.",
+                color="red", auto_close_seconds=8.0)
+            self._show(rejected=True)
             return
-        self._play()
+        self._play(dropped)
 
-    def _play(self) -> None:
+    def _play(self, note: str = "") -> None:
         assert self.demo is not None and self.stage is not None and self.panel is not None
         self.state = "replay"
         self.panel.status.content = (
             f"The robot drives your path ({self.demo.summary.duration_s:.0f} s, closest to the "
-            f"person {self.demo.summary.min_human_distance_m:.2f} m) ...")
-        self._show_draw_controls(False)
-        self.panel.redo.visible = False
+            f"person {self.demo.summary.min_human_distance_m:.2f} m) ...{note}")
+        self.panel.replay_speed.value = next(iter(REPLAY_SPEED_LABELS))
+        self._show(replay=True)
         self.stage.reset_robot()
         # Its own thread: a replay lasts many seconds and must never block a viser callback.
         self.player = EpisodePlayer(self.client, self.stage.robot, self.demo.path, DT,
                                     time_scale=self.time_scale, trail=TRAIL,
-                                    on_done=self._replay_done).start()
+                                    trail_color=(90, 90, 100), on_done=self._replay_done)
+        self.player.start()
 
     def _replay_done(self, completed: bool) -> None:
         with self._lock:
-            if self.state != "replay" or self.panel is None:
+            if self.state != "replay" or self.panel is None or self.player is None:
                 return
+            seen = self.player.watched if completed else "skipped"
+            if self.watched is None or _WATCHED_RANK[seen] > _WATCHED_RANK[self.watched]:
+                self.watched = seen
             self.state = "review"
             self.panel.status.content = "Keep this demonstration, or redo it?"
-            self._show_draw_controls(False, review=True)
+            self._show(review=True)
 
     def _watch_again(self) -> None:
         with self._lock:
@@ -304,21 +404,28 @@ class DemoSession:
                 self._play()
 
     def _keep(self) -> None:
+        if not self.alive():
+            return
         with self._lock:
             if self.state != "review" or self.stroke is None:
                 return
             self.state = "saving"
             self.panel.keep.disabled = True
+            stroke = self.stroke.model_copy(update={"replay": self.watched})
             try:
                 with session_scope(self.db_url) as db:
-                    demos.submit_demo(db, participant=self._participant(db), stroke=self.stroke,
+                    demos.submit_demo(db, participant=self._participant(db), stroke=stroke,
                                       session_id=self.session_id)  # commits
+            except NotFound:  # withdrawn between the check and the write
+                self._withdrawn()
+                return
             except AppError as err:
                 self.state = "review"
                 self.panel.status.content = f"**Not saved:** {err}"
                 return
             finally:
-                self.panel.keep.disabled = False
+                if self.panel is not None:
+                    self.panel.keep.disabled = False
             # Only now, after the commit, tell the participant.
             self.client.add_notification("Saved", "Your demonstration is saved.",
                                          color="green", auto_close_seconds=3.0)
@@ -326,10 +433,14 @@ class DemoSession:
             self._next_pair()
 
     def _redo(self) -> None:
+        if not self.alive():
+            return
         with self._lock:
             if self.state not in ("review", "rejected"):
                 return
             self._clear_replay()  # nothing was stored; the stroke is dropped
+            if self.view == "human":
+                self._set_view("overview")  # back to a view with the robot and the goal
             self._start_drawing()
 
     def _clear_replay(self) -> None:
@@ -337,6 +448,7 @@ class DemoSession:
             self.player.stop()
             self.player = None
         self.client.scene.remove_by_name(TRAIL)
+        mark_problems(self.client, [])
         self.stroke, self.demo = None, None
 
     # -- questionnaire and end ----------------------------------------------------------------
@@ -376,6 +488,7 @@ class DemoSession:
 
     def close(self) -> None:
         """The client left: stop the replay and end an open session (the sitting is over)."""
+        self._closed.set()
         if self.player is not None:
             self.player.stop()
         if self.session_id is not None and self.participant_id is not None:

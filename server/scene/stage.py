@@ -46,6 +46,23 @@ class Stage:
         self.nodes.clear()
 
 
+PROBLEMS = "/problems"
+PROBLEM_COLOR = (220, 30, 30)
+
+
+def mark_problems(client: viser.ClientHandle, spots: list[tuple[float, float] | None]) -> None:
+    """Mark each problem's floor spot with a numbered red ring (none: remove the marks)."""
+    client.scene.remove_by_name(PROBLEMS)
+    for i, where in enumerate(spots, start=1):
+        if where is None:
+            continue
+        ring = trimesh.creation.annulus(r_min=0.16, r_max=0.24, height=0.02, sections=32)
+        client.scene.add_mesh_simple(f"{PROBLEMS}/{i}", ring.vertices, ring.faces,
+                                     color=PROBLEM_COLOR, position=(where[0], where[1], 0.02),
+                                     cast_shadow=False)
+        client.scene.add_label(f"{PROBLEMS}/{i}/label", str(i), position=(0.0, 0.0, 0.35))
+
+
 def _cone(radius: float, height: float) -> trimesh.Trimesh:
     # viser has no add_cone; trimesh's cone has its base at z = 0 and its tip at +z.
     return trimesh.creation.cone(radius=radius, height=height, sections=24)

@@ -27,7 +27,12 @@ import viser
 from server.db import session_scope
 from server.migrate import upgrade
 from server.scene import SceneServer
-from server.scene.scene_math import SPEED_KEYS, camera_preset
+from server.scene.scene_math import (
+    SPEED_DOWN_KEY,
+    SPEED_KEYS,
+    SPEED_UP_KEY,
+    step_speed,
+)
 from server.scene.session import DemoSession
 from server.services import participants, studies
 from server.services.participants import invite_url
@@ -174,9 +179,7 @@ def settle_camera(session: DemoSession, timeout: float = 20.0) -> None:
     move is over, so floor points project to the pixels the browser shows them at. (It also
     means the browser has applied every scene message sent before the view change.)"""
     watch = watch_camera(session)
-    st = session.stage
-    cam = camera_preset(session.view, st.layout, st.scenario,
-                        aspect=session.client.camera.aspect or 1.6)
+    cam = session.camera_pose
     wait_for(lambda: watch.at(cam.position, cam.look_at), timeout,
              what=f"the camera at the {session.view!r} view")
 
@@ -200,16 +203,22 @@ def _received(session: DemoSession) -> int:
 
 
 def _press(page, session: DemoSession, key: str) -> None:
-    page.keyboard.press(key)
-    wait_for(lambda: session.drawing.speed == SPEED_KEYS[key], what=f"the speed of key {key}")
+    """Press a speed key and wait until the server's drawing speed follows it."""
+    fine = {SPEED_DOWN_KEY: -1, SPEED_UP_KEY: 1}
+    want = (SPEED_KEYS[key] if key in SPEED_KEYS
+            else step_speed(session.drawing.speed, fine[key]))
+    page.keyboard.press(key.lower() if key in fine else key)
+    wait_for(lambda: session.drawing.speed == want, what=f"the speed {want} of key {key}")
 
 
 def drag(page, session: DemoSession, waypoints: list[tuple[float, float]],
-         keys: dict[int, str] | None = None, step: float = 0.3) -> None:
+         keys: dict[int, str] | None = None, step: float = 0.3,
+         every_move: str | None = None) -> None:
     """Drag the mouse over the floor through ``waypoints`` (metres), pressing ``keys[i]``
-    once the pointer reaches waypoint ``i``. Pointer moves are ~``step`` m apart; each waits
-    until the server has its drag update (viser sends them at ~20 Hz), each key until its
-    speed applies, and the release until the stroke has ended on the server."""
+    once the pointer reaches waypoint ``i`` (and ``every_move`` after every pointer move).
+    Pointer moves are ~``step`` m apart; each waits until the server has its drag update
+    (viser sends them at ~20 Hz), each key until its speed applies, and the release until the
+    stroke has ended on the server."""
     keys = keys or {}
     page.mouse.move(*project(session, (*waypoints[0], 0.0)))
     page.mouse.down()
@@ -224,6 +233,8 @@ def drag(page, session: DemoSession, waypoints: list[tuple[float, float]],
             page.mouse.move(*project(session, (x, y, 0.0)))
             wait_for(lambda before=before: _received(session) > before, 10,
                      what="the drag update at the server")
+            if every_move is not None:
+                _press(page, session, every_move)
         if i in keys:
             _press(page, session, keys[i])
     page.mouse.up()

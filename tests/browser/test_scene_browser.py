@@ -27,8 +27,8 @@ from tests.browser.conftest import (
     watch_camera,
 )
 
-# Inside the corridor, from the robot (0.6, 1.1) away from the human (4.0, 0.4).
-GOOD = [(0.6, 1.1), (1.4, 1.3), (2.4, 1.4)]
+# Through the corridor, from the robot (0.6, 1.1) past the human (4.0, 0.4) to the cone.
+GOOD = [(0.6, 1.1), (2.0, 1.4), (4.0, 1.6), (6.0, 1.4), (7.3, 1.1)]
 
 
 def kept(env: Env, participant_id: int) -> list:
@@ -41,6 +41,14 @@ def typed(env: Env, text: str) -> bool:
     return any(isinstance(h, viser.GuiTextHandle) and h.value == text
                for sess in list(env.scene.sessions.values())
                for h in list(sess.client.gui._gui_input_handle_from_uuid.values()))
+
+
+def tap(page, name: str) -> None:
+    """Click a button that the replay's frames keep re-rendering (a plain click waits for a
+    stable element, which it never gets while the robot moves)."""
+    button = page.get_by_role("button", name=name, exact=True)
+    button.wait_for(state="visible", timeout=15_000)
+    button.dispatch_event("click")
 
 
 def label(page, text: str, timeout: float = 15_000) -> None:
@@ -78,9 +86,10 @@ def test_draw_with_hotkeys_replay_redo_keep_and_resume(env: Env, context) -> Non
     top_down(page, s)
     label(page, "corridor, pair 1 of 4, demo 1 of 3")
 
-    # First try: replay, then Redo -> nothing stored.
+    # First try: replay, skipped to the end, then Redo -> nothing stored.
     drag(page, s, GOOD)
     page.get_by_role("button", name="Watch replay").click()
+    tap(page, "Skip to the end")
     wait_for(lambda: s.state == "review", timeout=30, what="the end of the replay")
     page.get_by_role("button", name="Redo").click()
     wait_for(lambda: s.state == "drawing", what="drawing again")
@@ -88,21 +97,25 @@ def test_draw_with_hotkeys_replay_redo_keep_and_resume(env: Env, context) -> Non
     # The drawing controls appear only after the floor's drag binding (messages in order).
     page.get_by_role("button", name="Watch replay").wait_for(state="visible", timeout=15_000)
 
-    # Second try: key 1 (0.10 m/s) at the start, key 4 (0.25 m/s) halfway; then Keep.
+    # Second try: key 1 (0.10 m/s) at the start, key 4 (0.25 m/s) after the first waypoint;
+    # the replay watched to its end (4x fast-forward after the robot is under way); Keep.
     drag(page, s, GOOD, keys={0: "1", 1: "4"})
     assert len(s.drawing.points()) >= 5
     shot(page, "02_drawing")
     page.get_by_role("button", name="Watch replay").click()
     wait_for(lambda: s.state == "replay", what="the replay")
     wait_for(lambda: s.stage.robot.position[0] > GOOD[0][0] + 0.2, what="the robot under way")
+    tap(page, "4×")
+    wait_for(lambda: s.player is not None and s.player.speedup == 4, what="4x fast-forward")
     shot(page, "03_replay")
-    wait_for(lambda: s.state == "review", timeout=30, what="the end of the replay")
+    wait_for(lambda: s.state == "review", timeout=60, what="the end of the replay")
     assert kept(env, pid) == []  # nothing is stored before Keep
     page.get_by_role("button", name="Keep").click()
     label(page, "corridor, pair 1 of 4, demo 2 of 3")
     rows = kept(env, pid)
     assert len(rows) == 1 and rows[0].kept
     assert (rows[0].layout, rows[0].scenario, rows[0].view) == ("corridor", 0, "top")
+    assert rows[0].stroke["replay"] == "fast"  # watched to the end, partly fast-forwarded
     assert rows[0].session_id == s.session_id
     speeds = np.array(Stroke.model_validate(rows[0].stroke).points)[:, 2]
     assert speeds[0] == pytest.approx(0.10) and speeds[-1] == pytest.approx(0.25)
@@ -124,8 +137,15 @@ def test_stroke_into_the_human_is_rejected_with_its_reason(env: Env, context) ->
     page.get_by_role("button", name="Watch replay").click()
     wait_for(lambda: s.state == "rejected", what="the rejection")
     label(page, "This path cannot be used.")
-    assert "robot would" in s.panel.status.content  # process_stroke's collision reason
+    # Every problem at once: into the person, and not ending at the green cone.
+    assert s.rejection.codes == ["end_far_from_goal", "collision"]
+    spots = [n for n in s.client.scene._handle_from_node_name if n.startswith("/problems/")
+             and not n.endswith("label")]
+    assert len(spots) == 2  # each problem's spot is marked in the scene
     label(page, "Path rejected")  # the notification
+    # While rejected, only Redo: nothing else to press.
+    assert page.get_by_role("button", name="Keep").count() == 0 or not \
+        page.get_by_role("button", name="Keep").is_visible()
     shot(page, "04_rejection")
     assert kept(env, pid) == []
     assert not s.drawing.enabled  # no drawing until Redo
@@ -193,7 +213,7 @@ def test_questionnaire_answers_reach_the_survey_export(env: Env, context) -> Non
         label(page, f"Your answer: {score}")
     wait_for(submit.is_enabled, what="the submit button")
     submit.click()
-    label(page, "Thank you!")
+    label(page, "Your demonstrations and answers are saved")
     shot(page, "06_thank_you")
     with session_scope(env.settings.db_url) as db:
         code = participants.get_participant(db, pid).code
@@ -204,7 +224,7 @@ def test_questionnaire_answers_reach_the_survey_export(env: Env, context) -> Non
     assert s.state == "done" and rows[0]["session_id"] is not None
     # A reload after the end shows the thank-you screen again, nothing else.
     page.reload()
-    label(page, "Thank you!", timeout=30_000)
+    label(page, "Your demonstrations and answers are saved", timeout=30_000)
 
 
 def test_unknown_token_sees_only_a_message_and_code_fallback_works(env: Env, context) -> None:

@@ -20,11 +20,13 @@ from server.scene import EpisodePlayer, ScenePortError, SceneServer
 from server.scene.demo_progress import load_demo_progress
 from server.scene.identity import VISER_VERSION, token_from_path, websocket_path
 from server.scene.scene_math import (
+    PANEL_PX,
     SPEED_KEYS,
     camera_preset,
     interpolate_poses,
     majority_view,
     path_segments,
+    project_ndc,
     ray_direction_floor,
     ray_floor,
     speed_rgb,
@@ -67,11 +69,30 @@ def test_pose_interpolation_turns_the_short_way() -> None:
     assert abs(math.remainder(mid[2] - math.pi, 2 * math.pi)) < 0.2
 
 
+@pytest.mark.parametrize("width, height", [(1024, 640), (1280, 800)])
+@pytest.mark.parametrize("name", ["corridor", "room"])
+def test_presets_frame_the_floor_person_and_goal_beside_the_panel(name, width, height) -> None:
+    layout = get_layout(name)
+    x0, y0, x1, y1 = layout.bounds
+    for sc in layout.scenarios:
+        pts = np.array([(x, y, 0.0) for x in (x0, x1) for y in (y0, y1)]
+                       + [(*sc.human[:2], 1.6), (*sc.goal, 0.4), (*sc.robot_start[:2], 0.1)])
+        for view in ("top", "overview"):
+            cam = camera_preset(view, layout, sc, aspect=width / height, width_px=width)
+            ndc = project_ndc(np.array(cam.position), np.array(cam.look_at), pts,
+                              math.radians(75.0), width / height)
+            px = (ndc[:, 0] + 1) / 2 * width
+            assert px.min() > 0 and px.max() < width - PANEL_PX, (view, sc.id)
+            assert np.abs(ndc[:, 1]).max() < 1.0
+
+
 def test_camera_presets() -> None:
     layout = get_layout("corridor")
     sc = layout.scenario(0)
     top = camera_preset("top", layout, sc)
-    assert top.position[2] > 3 and top.look_at == (4.0, 1.1, 0.0)
+    assert top.position[2] > 3 and top.look_at[1] == pytest.approx(1.1, abs=0.01)
+    # the floor's centre (4.0) sits left of the screen's centre, beside the panel
+    assert top.look_at[0] > 4.0 and top.position[0] == pytest.approx(top.look_at[0])
     eye = camera_preset("human", layout, sc)
     assert eye.position[0] == pytest.approx(sc.human[0]) and eye.position[2] == 1.6
     assert eye.position[1] == pytest.approx(sc.human[1] + 0.25)  # in front of the face
