@@ -1,7 +1,9 @@
-"""Fixtures of the server tests: a real app on a real SQLite file, real logins, persona strokes.
+"""Fixtures of the server tests: a real app on a real database, real logins, persona strokes.
 
 Nothing is mocked. Every server lives in its own data dir (``Settings(data_dir=...)``) with its
 own database and huey queue file; training jobs are only ever enqueued (no worker runs here).
+``server`` and ``shared_server`` run every test that uses them twice: on a SQLite file and on a
+fresh PostgreSQL database of a throwaway cluster (``tests/conftest.py``).
 
 ``Server`` bundles the settings, a ``TestClient`` and an experimenter's bearer headers, plus
 helpers that go through the HTTP API (studies, participants, demos, surveys, jobs) or, where no
@@ -10,20 +12,23 @@ endpoint exists (epoch metrics, policies, demographics), insert rows directly.
 
 from __future__ import annotations
 
+import contextlib
 import itertools
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import httpx
 import pytest
+from _services import DATABASES
 from fastapi.testclient import TestClient
 from sqlalchemy import func, select
 
 from demos.personas import persona_strokes
 from demos.stroke import Stroke
 from server.app import create_app
-from server.db import session_scope
+from server.db import get_engine, session_scope
 from server.models import Base, EpochMetric, Policy
 from server.services.accounts import create_experimenter
 from server.services.training import job_dir
@@ -174,8 +179,9 @@ class Server:
         return {"session": s["id"], "demo": demo["id"], "job": job["id"], "policy": policy_id}
 
 
-def make_server(data_dir: Path, strokes: list[Stroke]) -> Server:
-    settings = Settings(data_dir=data_dir, database_url=None, redis_url=None)
+def make_server(data_dir: Path, strokes: list[Stroke], database_url: str | None = None) -> Server:
+    """A server in ``data_dir`` on ``database_url`` (None: a SQLite file in ``data_dir``)."""
+    settings = Settings(data_dir=data_dir, database_url=database_url, redis_url=None)
     client = TestClient(create_app(settings), raise_server_exceptions=False)
     client.event_hooks = {"request": [], "response": [_record]}
     with session_scope(settings.db_url) as db:
@@ -191,17 +197,41 @@ def strokes() -> list[Stroke]:
     return persona_strokes("front-curve", "room")
 
 
-@pytest.fixture
-def server(tmp_path: Path, strokes: list[Stroke]):
-    """A fresh server (own database and data dir) for one test."""
-    srv = make_server(tmp_path / "data", strokes)
-    yield srv
-    srv.client.close()
+@contextlib.contextmanager
+def _database_env(srv: Server) -> Iterator[None]:
+    """While the server lives, a CLI run in this process (``main([...])``, with the test's
+    ``NAVSTUDY_DATA_DIR``) reaches the server's database, PostgreSQL included."""
+    with pytest.MonkeyPatch.context() as mp:
+        if srv.settings.database_url:
+            mp.setenv("NAVSTUDY_DATABASE_URL", srv.settings.database_url)
+        else:
+            mp.delenv("NAVSTUDY_DATABASE_URL", raising=False)
+        yield
 
 
-@pytest.fixture(scope="module")
-def shared_server(tmp_path_factory: pytest.TempPathFactory, strokes: list[Stroke]):
-    """One server for a whole test module (tests keep to their own studies/participants)."""
-    srv = make_server(tmp_path_factory.mktemp("shared") / "data", strokes)
-    yield srv
+def _close(srv: Server) -> None:
     srv.client.close()
+    if srv.settings.database_url:  # PostgreSQL: give the pooled connections back at once
+        get_engine(srv.settings.database_url).dispose()
+
+
+@pytest.fixture(params=DATABASES)
+def server(request: pytest.FixtureRequest, tmp_path: Path, strokes: list[Stroke],
+           new_database_url: Callable[[str], str | None]):
+    """A fresh server (own database and data dir) for one test, on each database."""
+    srv = make_server(tmp_path / "data", strokes, new_database_url(request.param))
+    with _database_env(srv):
+        yield srv
+    _close(srv)
+
+
+@pytest.fixture(scope="module", params=DATABASES)
+def shared_server(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory,
+                  strokes: list[Stroke], new_database_url: Callable[[str], str | None]):
+    """One server per database for a whole test module (tests keep to their own
+    studies/participants)."""
+    srv = make_server(tmp_path_factory.mktemp("shared") / "data", strokes,
+                      new_database_url(request.param))
+    with _database_env(srv):
+        yield srv
+    _close(srv)

@@ -8,6 +8,7 @@ from datetime import timedelta
 from typing import Any
 
 import pytest
+from _services import pg_dump
 from sqlalchemy import select, update
 
 from server.db import session_scope
@@ -268,12 +269,14 @@ def test_tokens_are_stored_hashed(world: World) -> None:
     exp_token = srv.exp["Authorization"].removeprefix("Bearer ")
     secrets = {"experimenter token": exp_token, "invite A": world.a.token,
                "invite B": world.b.token, "password": srv.password}
-    db_file = srv.settings.data_dir / "navstudy.db"
-    con = sqlite3.connect(db_file)
-    try:
-        dump = "\n".join(con.iterdump())
-    finally:
-        con.close()
+    if srv.settings.database_url:  # PostgreSQL: every row as pg_dump writes it
+        dump = pg_dump(srv.settings.database_url)
+    else:
+        con = sqlite3.connect(srv.settings.data_dir / "navstudy.db")
+        try:
+            dump = "\n".join(con.iterdump())
+        finally:
+            con.close()
     for name, secret in secrets.items():
         assert secret not in dump, f"{name} is stored in plain text"
     for token in (exp_token, world.a.token, world.b.token):
