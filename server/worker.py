@@ -12,6 +12,7 @@ one more decorated function here, and ``get_worker(settings).enqueue(NAME, ...)`
 from __future__ import annotations
 
 import logging
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
@@ -21,7 +22,7 @@ from huey import Huey, RedisHuey, SqliteHuey
 from huey.api import TaskWrapper
 
 from server.db import session_scope
-from server.services.training import orphaned_jobs, run_job
+from server.services.training import orphaned_jobs, requeue_dead_jobs, run_job
 from server.settings import Settings, get_settings
 
 log = logging.getLogger("navstudy.worker")
@@ -115,12 +116,33 @@ def recover(settings: Settings) -> list[int]:
     return ids
 
 
+# How often a worker looks for running jobs whose worker died (server.services.training's
+# STALE_AFTER, or a dead pid on this host), so that a job moves on while its worker is gone.
+WATCH_EVERY_S = 5.0
+
+
+def watch_dead_workers(settings: Settings, stop: threading.Event) -> None:
+    """Until ``stop``: every ``WATCH_EVERY_S`` re-enqueue the jobs of dead workers."""
+    while not stop.wait(WATCH_EVERY_S):
+        try:
+            with session_scope(settings.db_url) as db:
+                ids = requeue_dead_jobs(db)
+            for job_id in ids:
+                enqueue_job(settings, job_id)
+            if ids:
+                log.info("re-enqueued training jobs of dead workers %s", ids)
+        except Exception:  # the database or the queue is away for a moment: try next time
+            log.warning("looking for jobs of dead workers failed", exc_info=True)
+
+
 def run_consumer(settings: Settings | None = None, workers: int = 1) -> None:
     """Run a real huey consumer in this process until it is stopped (SIGINT/SIGTERM)."""
     from huey.consumer import Consumer
 
     settings = settings or get_settings()
     recover(settings)
+    threading.Thread(target=watch_dead_workers, args=(settings, threading.Event()),
+                     daemon=True, name="watch-dead-workers").start()
     consumer = Consumer(get_huey(settings), workers=workers, worker_type="thread",
                         periodic=False, check_worker_health=True)
     consumer.run()

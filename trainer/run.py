@@ -66,6 +66,9 @@ class EpochMetrics:
 # The callback receives each epoch's metrics; returning False cancels the run (a checkpoint is
 # written first, so a cancelled run can be resumed). Runs trained together stop together.
 ProgressCallback = Callable[[EpochMetrics], bool | None]
+# Told the path of each checkpoint the run has just written (a queue worker copies it into the
+# database there, so that another machine can resume the run).
+CheckpointCallback = Callable[[Path], None]
 
 
 @dataclass(frozen=True)
@@ -78,6 +81,7 @@ class RunSpec:
     seed: int
     out_dir: Path | None = None
     callback: ProgressCallback | None = None
+    on_checkpoint: CheckpointCallback | None = None
 
 
 def demo_anchors(layout: Layout, demos: DemoSet) -> Placement:
@@ -103,6 +107,7 @@ class Run:
     def __init__(self, spec: RunSpec, config: TrainConfig, layout: Layout, learner: Learner,
                  index: int) -> None:
         self.name, self.demos, self.callback = spec.name, spec.demos, spec.callback
+        self.on_checkpoint = spec.on_checkpoint
         self.out_dir = Path(spec.out_dir) if spec.out_dir is not None else None
         self.config = config if config.seed == spec.seed else replace(config, seed=spec.seed)
         self.layout, self.learner, self.index = layout, learner, index
@@ -238,14 +243,18 @@ class Run:
         random.setstate(rng["python"])
 
     def save_checkpoint(self, path: str | Path | None = None) -> Path | None:
-        """Write the checkpoint atomically (temporary file, then rename)."""
-        if path is None:
+        """Write the checkpoint atomically (temporary file, then rename); the run's own
+        checkpoint (``path`` None) is then told to ``on_checkpoint``."""
+        own = path is None
+        if own:
             if self.out_dir is None:
                 return None
             path = self.out_dir / CHECKPOINT
         path = Path(path)
         with atomic_write(path) as f:
             torch.save(self.state_dict(), f)
+        if own and self.on_checkpoint is not None:
+            self.on_checkpoint(path)
         return path
 
     def load_checkpoint(self, path: str | Path) -> None:

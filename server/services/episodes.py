@@ -33,8 +33,10 @@ def _policy_controller(db: Session, settings: Settings, *, participant: Particip
     if policy.layout != layout:
         raise Invalid(f"layout: policy {policy_id} was trained in layout {policy.layout!r}, "
                       f"not {layout!r}")
+    from server.services.training import policy_files  # writes the DB's files to the data dir
     from trainer.artifacts import load_run  # torch only when a policy is asked for
 
+    policy_files(settings, policy)
     try:
         controller, _ = load_run(settings.data_dir / policy.directory)
     except (FileNotFoundError, ValueError, RuntimeError):

@@ -10,8 +10,8 @@ its last checkpoint.
 
 from __future__ import annotations
 
+import logging
 import os
-import shutil
 import socket
 import subprocess
 from datetime import timedelta
@@ -20,9 +20,8 @@ from typing import Literal
 
 import psutil
 from sqlalchemy import select, update
-from sqlalchemy.orm import Session
+from sqlalchemy.orm import Session, object_session
 
-from server.db import session_scope
 from server.errors import Conflict, Invalid
 from server.models import (
     FINAL_STATUSES,
@@ -34,17 +33,27 @@ from server.models import (
     utcnow,
 )
 from server.services.audit import audit
-from server.services.demos import demo_set, demo_set_hash
+from server.services.demos import demo_set
 from server.services.lookup import get_or_404
+from server.services.storage import write_back
 from server.settings import Settings
 from sim.layout import LayoutError, get_layout
 from trainer.config import PRESETS, preset
 from trainer.rundir import RunFile
 
-STALE_AFTER = timedelta(minutes=10)  # a running job without a heartbeat this long is orphaned
+# (decision) A running job's worker writes its heartbeat every 10 s (and at every epoch); a
+# worker whose heartbeat is 60 s old (six missed beats) counts as dead, and its job moves on to
+# another worker, which resumes it from the checkpoint in the database. On the worker's own host
+# a dead process is seen at once (its pid); on other hosts only the heartbeat tells.
+HEARTBEAT_EVERY = timedelta(seconds=10)
+STALE_AFTER = timedelta(seconds=60)
+log = logging.getLogger("navstudy.worker")
 _UNFINISHED = (JobStatus.QUEUED, JobStatus.RUNNING)
 POLICY_FILES = {"onnx": RunFile.ONNX, "torchscript": RunFile.TORCHSCRIPT,
                 "config": RunFile.CONFIG, "plot": RunFile.CURVE, "metrics": RunFile.METRICS}
+# what a finished job stores in the database (with its last checkpoint): the files a client
+# downloads, and the demo set that loading the policy for episodes needs
+STORED_POLICY_FILES = (*POLICY_FILES.values(), RunFile.DEMOS)
 PolicyFile = Literal[tuple(POLICY_FILES)]  # the names a client asks for
 
 
@@ -143,7 +152,15 @@ def get_policy(db: Session, policy_id: int, *, participant_id: int | None = None
 
 
 def policy_files(settings: Settings, policy: Policy) -> dict[str, Path]:
-    """The policy's files that exist, by name (see ``POLICY_FILES``)."""
+    """The policy's files that exist, by name (see ``POLICY_FILES``), in this machine's data dir.
+
+    They are written there from the database first where missing or changed, so the API serves
+    a policy trained by a worker on any machine. (A policy stored before revision 0009 has its
+    files only in the data dir.)
+    """
+    db = object_session(policy)
+    if db is not None and policy.job_id is not None:
+        write_back(db, policy.job_id, settings.data_dir / policy.directory, STORED_POLICY_FILES)
     out = {}
     for name, filename in POLICY_FILES.items():
         path = settings.data_dir / policy.directory / filename
@@ -208,89 +225,30 @@ def orphaned_jobs(db: Session) -> list[int]:
     return out
 
 
+def requeue_dead_jobs(db: Session) -> list[int]:
+    """Running jobs whose worker is dead, put back to ``queued`` for another worker to claim;
+    returns their ids (to enqueue). Each job is moved by one caller only (a conditional
+    update), so several workers watching at once enqueue it once. A dead job whose cancel was
+    requested ends ``cancelled`` instead. Progress (``epoch``) and the stored checkpoint stay."""
+    out = []
+    for job in db.scalars(select(TrainingJob).where(TrainingJob.status == JobStatus.RUNNING)):
+        stale = job.heartbeat_at is None or utcnow() - job.heartbeat_at > STALE_AFTER
+        if not (stale or not _pid_alive(job.worker)):
+            continue
+        new = JobStatus.CANCELLED if job.cancel_requested else JobStatus.QUEUED
+        res = db.execute(update(TrainingJob).where(
+            TrainingJob.id == job.id, TrainingJob.status == JobStatus.RUNNING,
+            TrainingJob.worker == job.worker).values(
+            status=new, finished_at=utcnow() if new == JobStatus.CANCELLED else None))
+        if res.rowcount == 1 and new == JobStatus.QUEUED:
+            out.append(job.id)
+    db.commit()
+    return out
+
+
 def run_job(job_id: int, settings: Settings) -> str:
-    """Train job ``job_id`` to completion (or cancel); returns the final status.
+    """Train job ``job_id`` (and the waiting jobs that can join it) to completion or cancel;
+    returns its final status. The queue task's body (:mod:`server.services.jobrun`)."""
+    from server.services.jobrun import run_group
 
-    Called by the queue task. Safe to call twice: only one caller claims the job.
-    """
-    from trainer.artifacts import finalize
-    from trainer.config import TrainConfig
-    from trainer.export import load_torchscript_policy
-    from trainer.fidelity import evaluate_policy
-    from trainer.loop import Trainer
-
-    url = settings.db_url
-    me = worker_id()
-    with session_scope(url) as db:
-        if not claim(db, job_id, me):
-            return "skipped"
-        job = db.get(TrainingJob, job_id)
-        owner = job.participant_id
-        participant = db.get(Participant, owner)
-        demos = demo_set(db, participant=participant, layout=job.layout)
-        config = TrainConfig.from_dict(job.config)
-    out_dir = job_dir(settings, job_id)
-
-    def still_ours(db: Session) -> TrainingJob | None:
-        """The job row, if it still exists for the participant whose demos we train on.
-
-        Checked before every write: a withdrawal deletes the job, and nothing of the withdrawn
-        participant may be written under any other row, even one with the same id.
-        """
-        j = db.get(TrainingJob, job_id)
-        if j is None or j.participant_id != owner or db.get(Participant, owner) is None:
-            return None
-        return j
-
-    def on_epoch(m) -> bool:
-        with session_scope(url) as db:
-            j = still_ours(db)
-            if j is None:  # the participant withdrew: stop and leave nothing behind
-                return False
-            # a resumed job re-reports no epoch twice, but be safe against duplicates
-            existing = db.scalar(select(EpochMetric).where(
-                EpochMetric.job_id == job_id, EpochMetric.epoch == m.epoch))
-            if existing is None:
-                db.add(EpochMetric(job_id=job_id, epoch=m.epoch, values=m.to_dict()))
-            j.epoch, j.heartbeat_at, j.worker = m.epoch, utcnow(), me
-            return not j.cancel_requested
-
-    try:
-        trainer = Trainer(config, demos, out_dir=out_dir, callback=on_epoch)
-        result = trainer.train(resume=True)
-        with session_scope(url) as db:
-            job = still_ours(db)
-            if job is None:
-                shutil.rmtree(out_dir, ignore_errors=True)
-                return "withdrawn"
-            if result.status == "cancelled":
-                job.status, job.finished_at = JobStatus.CANCELLED, utcnow()
-                return JobStatus.CANCELLED
-        paths = finalize(trainer, out_dir)
-        ev = evaluate_policy(load_torchscript_policy(paths["torchscript"]), demos,
-                             seed=config.seed)
-        with session_scope(url) as db:
-            job = still_ours(db)
-            if job is None:
-                shutil.rmtree(out_dir, ignore_errors=True)
-                return "withdrawn"
-            fidelity = {k: v for k, v in ev.summary.items() if not isinstance(v, dict)}
-            policy = Policy(participant_id=job.participant_id, job_id=job.id, layout=job.layout,
-                            directory=str(out_dir.relative_to(settings.data_dir)),
-                            config=config.to_dict(), demo_set_hash=demo_set_hash(demos),
-                            seed=config.seed, code_version=code_version(), fidelity=fidelity)
-            db.add(policy)
-            job.status, job.finished_at = JobStatus.SUCCEEDED, utcnow()
-            db.flush()
-            audit(db, actor="system", action="policy.create", record_type="policy",
-                  record_id=policy.id, detail={"job_id": job.id})
-        return JobStatus.SUCCEEDED
-    except Exception as err:
-        with session_scope(url) as db:
-            job = still_ours(db)
-            if job is None:  # withdrawn mid-run (its files may have gone under the trainer)
-                shutil.rmtree(out_dir, ignore_errors=True)
-                return "withdrawn"
-            job.status, job.finished_at = JobStatus.FAILED, utcnow()
-            job.error = f"{type(err).__name__}: {err}"
-        raise
+    return run_group(job_id, settings)

@@ -47,21 +47,25 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def env_for(data_dir: Path) -> dict[str, str]:
+def env_for(data_dir: Path, extra: dict[str, str] | None = None) -> dict[str, str]:
+    """The data dir, plus ``extra`` (say ``NAVSTUDY_DATABASE_URL`` and ``NAVSTUDY_REDIS_URL``)."""
     env = {k: v for k, v in os.environ.items() if not k.startswith("NAVSTUDY_")}
     env.update(NAVSTUDY_DATA_DIR=str(data_dir), PYTHONUNBUFFERED="1", OMP_NUM_THREADS="1")
+    env.update(extra or {})
     return env
 
 
 class Proc:
     """A navstudy subprocess with its output in ``<data_dir>/<name>.log``."""
 
-    def __init__(self, name: str, args: Sequence[str], data_dir: Path) -> None:
+    def __init__(self, name: str, args: Sequence[str], data_dir: Path,
+                 env: dict[str, str] | None = None) -> None:
         self.name = name
+        data_dir.mkdir(parents=True, exist_ok=True)
         self.log_path = data_dir / f"{name}.log"
         with open(self.log_path, "wb") as log:
             self.popen = subprocess.Popen([sys.executable, "-m", "server.cli", *args], cwd=REPO,
-                                          env=env_for(data_dir), stdout=log,
+                                          env=env_for(data_dir, env), stdout=log,
                                           stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
 
     @property
@@ -162,8 +166,9 @@ def start_server(data_dir: Path, name: str = "server", workers: int = 0) -> Serv
     return Server(data_dir, name, workers).wait_ready()
 
 
-def start_worker(data_dir: Path, name: str = "worker") -> Proc:
-    return Proc(name, ["worker", "--threads", "1"], data_dir)
+def start_worker(data_dir: Path, name: str = "worker",
+                 env: dict[str, str] | None = None) -> Proc:
+    return Proc(name, ["worker", "--threads", "1"], data_dir, env)
 
 
 def run_cli(data_dir: Path, *args: str, timeout: float = 120) -> subprocess.CompletedProcess:

@@ -160,8 +160,10 @@ def test_killed_worker_resumes_from_its_checkpoint(tmp_path: Path) -> None:
     epochs = [e for e, _ in rows]
     assert sorted(epochs) == list(range(1, EPOCHS + 1)), epochs
     after = dict(rows)
-    for e, values in pre.items():
-        np.testing.assert_equal(after[e], values)
+    for e, values in pre.items():  # replayed epochs (after the checkpoint) differ in clock only
+        if e > ck_epoch:
+            values = {k: v for k, v in values.items() if k != "elapsed_s"}
+        np.testing.assert_equal({k: after[e][k] for k in values}, values)
     # the resumed run continues the checkpoint's counters and clock ...
     per_epoch_updates = STEPS // 5
     ck_updates, ck_elapsed = ck_history[-1]["updates"], state["elapsed"]
