@@ -82,6 +82,8 @@ def serve(
     host: str = "127.0.0.1",
     port: int = 8000,
     scene_port: int = 8080,
+    scene_host: Annotated[str, typer.Option(
+        help="the participant scene's address (0.0.0.0 in a container)")] = "127.0.0.1",
     workers: Annotated[str, typer.Option(
         help="embedded worker processes, one torch thread each (0: none; auto: one per core, "
              "for a machine that trains)")] = "1",
@@ -99,7 +101,7 @@ def serve(
     if demo:
         deprecated("serve --demo", "serve --sample")
     raise typer.Exit(run(host=host, port=port, scene_port=scene_port, workers=n,
-                         sample=sample or demo, create_db=create_db))
+                         sample=sample or demo, create_db=create_db, scene_host=scene_host))
 
 
 @bench_app.command("api")

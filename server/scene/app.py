@@ -13,6 +13,7 @@ import threading
 
 import viser
 
+from server.scene import evaluation as evaluation_scene
 from server.scene import screens
 from server.scene.identity import token_from_path, websocket_path
 from server.scene.session import DemoSession
@@ -98,10 +99,12 @@ class SceneServer:
     def _connect(self, client: viser.ClientHandle) -> None:
         # A plain (thread-pool) callback: identification queries the database.
         assert self.server is not None
+        token = token_from_path(websocket_path(self.server, client))
+        if self._second_appointment(client, token):
+            return
         session = DemoSession(client, self.settings.db_url, time_scale=self.time_scale)
         with self._lock:
             self.sessions[client.client_id] = session
-        token = token_from_path(websocket_path(self.server, client))
         try:
             if token is not None:
                 session.identify(token)
@@ -117,9 +120,28 @@ class SceneServer:
             if not code:
                 self._ask_code(session, "Please enter your session code.")
                 return
-            session.identify(code)
+            if not self._second_appointment(session.client, code):
+                session.identify(code)
 
         screens.session_code(session.client, entered, error)
+
+    def _second_appointment(self, client: viser.ClientHandle, token: str | None,
+                            participant_id: int | None = None) -> bool:
+        """The evaluation session (once opened) or the "next appointment pending" screen
+        (demonstrations done, evaluation not open) takes the client: True; else False."""
+        try:
+            routed = evaluation_scene.route(client, self.settings.db_url, token,
+                                            participant_id=participant_id)
+        except Exception:
+            log.exception("evaluation session of client %d failed to start", client.client_id)
+            screens.message(client, "Something went wrong", "Please reload the page or "
+                            "contact the experimenter.")
+            return True
+        if routed is None:
+            return False
+        with self._lock:
+            self.sessions[client.client_id] = routed
+        return True
 
     def _disconnect(self, client: viser.ClientHandle) -> None:
         with self._lock:
