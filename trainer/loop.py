@@ -44,6 +44,9 @@ __all__ = ["CHECKPOINT", "METRICS_CSV", "EpochMetrics", "ProgressCallback", "Run
            "TrainResult", "Trainer", "buffer_rows", "seed_everything"]
 
 
+PHASES = ("start", "interaction", "sample", "update", "evaluation", "after_epoch")
+
+
 @dataclass(frozen=True)
 class TrainResult:
     status: str  # "finished" or "cancelled"
@@ -97,6 +100,10 @@ class Trainer:
         self.learner = make_learner(self.obs_dim, config, [s.seed for s in specs])
         self.runs = [Run(spec, config, self.layout, self.learner, e)
                      for e, spec in enumerate(specs)]
+        # wall seconds per phase of the whole training (``navstudy bench train --end-to-end``):
+        # start (pre-fill or resume), interaction, sample, update, evaluation, after_epoch
+        # (metrics file, callback, checkpoint); timing only, it changes no result
+        self.phases: dict[str, float] = dict.fromkeys(PHASES, 0.0)
 
     @property
     def epoch(self) -> int:
@@ -105,6 +112,11 @@ class Trainer:
 
     def start(self, resume: bool = True) -> None:
         """Load each run's checkpoint when resuming; pre-fill the runs that have none."""
+        t0 = time.perf_counter()
+        self._start(resume)
+        self.phases["start"] += time.perf_counter() - t0
+
+    def _start(self, resume: bool) -> None:
         for run in self.runs:
             if resume and run.out_dir is not None and (run.out_dir / CHECKPOINT).exists():
                 run.load_checkpoint(run.out_dir / CHECKPOINT)
@@ -123,26 +135,38 @@ class Trainer:
         sums: dict[str, torch.Tensor] = {}
         counts: dict[str, int] = {}
         updates_due = 0
+        clock, phases = time.perf_counter, self.phases
         for _ in range(c.steps_per_epoch // c.num_envs):
+            t = clock()
             for run in runs:
                 run.step(run.explore())
+            phases["interaction"] += clock() - t
             updates_due += c.num_envs
             while updates_due >= c.update_every:
                 updates_due -= c.update_every
+                t = clock()
                 parts = [run.sample() for run in runs]
                 if len(parts) == 1:
                     batch, noise = parts[0]
                 else:
                     batch = stack_batches([b for b, _ in parts])
                     noise = torch.stack([n for _, n in parts])
+                t1 = clock()
+                phases["sample"] += t1 - t
                 for key, value in learner.update(batch, noise).items():
                     sums[key] = sums.get(key, 0.0) + value
                     counts[key] = counts.get(key, 0) + 1
+                phases["update"] += clock() - t1
         # one host sync per epoch
+        t = clock()
         means = {k: [x / counts[k] for x in v.reshape(-1).tolist()] for k, v in sums.items()}
+        phases["update"] += clock() - t  # the sync waits for the last queued update
         seconds = time.perf_counter() - t0
-        return [run.close_epoch({k: v[e] for k, v in means.items()}, seconds)
-                for e, run in enumerate(runs)]
+        t = clock()
+        out = [run.close_epoch({k: v[e] for k, v in means.items()}, seconds)
+               for e, run in enumerate(runs)]
+        phases["evaluation"] += clock() - t
+        return out
 
     def train(self, resume: bool = True) -> TrainResult:
         """Run (or continue) every run to ``config.epochs``; returns when finished or
@@ -150,7 +174,9 @@ class Trainer:
         self.start(resume)
         while self.epoch < self.config.epochs:
             metrics = self.run_epoch()
+            t = time.perf_counter()
             going = [run.after_epoch(m) for run, m in zip(self.runs, metrics, strict=True)]
+            self.phases["after_epoch"] += time.perf_counter() - t
             if not all(going):
                 for run, g in zip(self.runs, going, strict=True):
                     if g:  # the others wrote theirs in after_epoch

@@ -218,6 +218,24 @@ def precision_list(text: str) -> list[str]:
     return values
 
 
+@bench_app.command("queue")
+def bench_queue(
+    json: Annotated[bool, JSON_OPT] = False,
+    jobs: Annotated[int, typer.Option(min=2, help="queued jobs in each pass")] = 8,
+) -> None:
+    """Queue throughput: the same jobs batched into one group vs one by one, in one run."""
+    from server.bench_queue import bench_queue as bench
+
+    r = bench(jobs=jobs)
+    if json:
+        emit(r)
+        return
+    b, s = r["batched"], r["sequential"]
+    print(f"{r['jobs']} jobs: batched {b['agent_updates_per_s']} agent-updates/s "
+          f"({b['wall_s']} s), one by one {s['agent_updates_per_s']} agent-updates/s "
+          f"({s['wall_s']} s): x{r['speedup']}")
+
+
 @bench_app.command("train")
 def bench_train(
     json: Annotated[bool, JSON_OPT] = False,
@@ -230,8 +248,30 @@ def bench_train(
     no_extras: Annotated[bool, typer.Option(
         "--no-extras", help="rows only: no thread sweep, side-by-side processes or profile")]
     = False,
+    end_to_end: Annotated[bool, typer.Option(
+        "--end-to-end", help="instead: one whole training (fast preset, --epochs), its "
+                             "update-only and end-to-end rates and the share of each phase")]
+    = False,
+    epochs: Annotated[int, typer.Option(min=1, help="epochs of the --end-to-end run")] = 4,
 ) -> None:
-    """Our TD3+BC update vs Stable-Baselines3 TD3's, in one run."""
+    """Our TD3+BC update vs Stable-Baselines3 TD3's, in one run (or --end-to-end)."""
+    if end_to_end:
+        from trainer.bench_e2e import bench_end_to_end
+
+        r = bench_end_to_end(epochs=epochs)
+        if json:
+            emit(r)
+            return
+        print(f"{r['preset']} preset, {r['epochs']} epochs, {r['updates']} updates in "
+              f"{r['wall_s']} s: update only {r['update_only_updates_per_s']} updates/s, end "
+              f"to end {r['end_to_end_updates_per_s']} updates/s; outside the update "
+              f"{r['outside_update_share']:.0%}")
+        print("phases: " + ", ".join(f"{k} {v:.1%}" for k, v in r["shares"].items()))
+        pf = r["projected_full_run"]
+        print(f"projected over {r['preset_epochs']} epochs: {pf['wall_s']} s, "
+              f"{pf['end_to_end_updates_per_s']} updates/s, outside the update "
+              f"{pf['outside_update_share']:.0%}")
+        return
     from trainer.bench_train import bench_train as bench
 
     r = bench(steps=steps, agents=tuple(int_list(agents, "--agents")),
