@@ -19,13 +19,40 @@ from sim.files import atomic_write
 
 SAMPLE_STUDY = "Sample study (synthetic participants)"
 SAMPLE_USER = "sample"
+TRY_STUDY = "Sample study: try the participant's side"
+
+
+def _fresh_participant(db, settings: Settings) -> dict:
+    """A participant who has not consented yet, so a newcomer can try the whole session.
+
+    (decision) In a study of its own, beside the personas' study, so that what a newcomer draws
+    never mixes with the synthetic participants the sample analyses are about. A new one is
+    made once the last has consented, so each run of ``make run`` offers a fresh one.
+    """
+    from server.services.participants import invite_url
+
+    study = db.scalar(select(Study).where(Study.name == TRY_STUDY))
+    if study is None:
+        study = studies.create_study(db, name=TRY_STUDY, actor="system", description=(
+            "Open the printed invite link to take part as a participant would: consent, "
+            "instructions, drawing, replay, questionnaire."), training_preset="fast")
+    fresh = next((p for p in participants.list_participants(db, study.id)
+                  if p.consent_at is None), None)
+    if fresh is None:
+        fresh, token = participants.create_participant(db, study_id=study.id, actor="system")
+    else:
+        token = participants.new_invite_token(db, participant=fresh)
+    return {"id": fresh.id, "code": fresh.code, "study_id": study.id,
+            "persona": "new participant, not yet consented",
+            "invite_url": invite_url(settings, token)}
 
 
 def seed_sample(settings: Settings) -> dict:
     """Create (once) the sample experimenter, study, persona participants and their demos.
 
-    Returns what a newcomer needs: the login, and one invite URL per participant. Re-running
-    keeps the existing study and issues a fresh password and fresh invite links.
+    Returns what a newcomer needs: the login, and one invite URL per participant, the last for
+    a participant who has not consented yet. Re-running keeps the existing study and issues a
+    fresh password and fresh invite links (and a new unconsented participant if needed).
     """
     from server.services.participants import invite_url
 
@@ -66,6 +93,7 @@ def seed_sample(settings: Settings) -> dict:
                 token = participants.new_invite_token(db, participant=participant)
             out["participants"].append({"id": participant.id, "code": code, "persona": persona,
                                         "invite_url": invite_url(settings, token)})
+        out["fresh"] = _fresh_participant(db, settings)
     return out
 
 

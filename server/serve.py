@@ -104,6 +104,18 @@ def require_database(url: str, *, create: bool) -> None:
                               f"migration history): it was replaced or never created; {hint}")
 
 
+def _lan_address() -> str:
+    """This machine's address on its default route (no packet is sent), else its hostname."""
+    import socket
+
+    try:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            s.connect(("192.0.2.1", 9))  # TEST-NET-1: only picks the outgoing interface
+            return s.getsockname()[0]
+    except OSError:
+        return socket.gethostname()
+
+
 def serve(*, host: str, port: int, scene_port: int, workers: int, sample: bool,
           scene_host: str = "127.0.0.1", create_db: bool = False) -> int:
     """Run the API (``host:port``) and the participant scene (``scene_host:scene_port``).
@@ -118,8 +130,12 @@ def serve(*, host: str, port: int, scene_port: int, workers: int, sample: bool,
         return 1
     default_scene = settings.scene_url == "http://127.0.0.1:8080"
     if default_scene and (scene_port != 8080 or scene_host != "127.0.0.1"):
+        # Invite links must name an address a second device (a lab tablet) can open: for a
+        # scene on every interface, this machine's LAN address. Behind a reverse proxy, set
+        # NAVSTUDY_SCENE_URL to its public base URL instead (docs/participant-scene.md).
+        link_host = _lan_address() if scene_host in ("0.0.0.0", "::") else scene_host
         settings = settings.model_copy(
-            update={"scene_url": f"http://{scene_host}:{scene_port}"})
+            update={"scene_url": f"http://{link_host}:{scene_port}"})
     upgrade(settings.db_url)
     # The scene first: a busy scene port must stop everything before workers start.
     scene = SceneServer(settings, host=scene_host, port=scene_port)
@@ -138,6 +154,9 @@ def serve(*, host: str, port: int, scene_port: int, workers: int, sample: bool,
                   f"password in {login} (readable by you only)", flush=True)
             for p in info["participants"]:
                 print(f"  {p['code']} ({p['persona']}): {p['invite_url']}", flush=True)
+            f = info["fresh"]
+            print(f"  try it yourself, study {f['study_id']} {f['code']} ({f['persona']}): "
+                  f"{f['invite_url']}", flush=True)
         print(f"navstudy API on http://{host}:{port} (docs: /docs), {workers} worker(s); "
               f"participant scene on {scene.url} (invite links: {settings.scene_url})",
               flush=True)

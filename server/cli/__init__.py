@@ -28,6 +28,7 @@ from . import (  # noqa: F401
     layouts,
     planners,
     platform,
+    scene,
     training,
 )
 from ._app import CLIError, app

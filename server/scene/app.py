@@ -1,9 +1,11 @@
 """The participant scene server: a viser server beside the API, in the same process.
 
 viser runs its own thread and event loop on its own port (it cannot be mounted into FastAPI).
-Each connecting client is identified by the invite token in its websocket path (or asked for
-its session code) and gets its own :class:`~server.scene.session.DemoSession`; nothing is put
-in the shared scene, so an unknown visitor sees nothing of a study.
+Each connecting client is identified by the invite token in its websocket path, or by the
+per-connection session key its page got once identified (:mod:`server.scene.keys`), or asked
+for its code; it gets its own :class:`~server.scene.session.DemoSession`. Nothing is put in the
+shared scene, so an unknown visitor sees nothing of a study. The page is viser's with a small
+override (:mod:`server.scene.client_page`): no developer panel, no token in the address bar.
 """
 
 from __future__ import annotations
@@ -13,9 +15,13 @@ import threading
 
 import viser
 
+from server.db import session_scope
+from server.models import Participant
 from server.scene import evaluation as evaluation_scene
 from server.scene import screens
-from server.scene.identity import token_from_path, websocket_path
+from server.scene.client_page import viser_server
+from server.scene.identity import session_key_from_path, token_from_path, websocket_path
+from server.scene.keys import SessionKeys
 from server.scene.session import DemoSession
 from server.settings import Settings
 
@@ -41,12 +47,13 @@ class SceneServer:
         self.settings, self.host, self.port, self.time_scale = settings, host, port, time_scale
         self.server: viser.ViserServer | None = None
         self.sessions: dict[int, DemoSession] = {}  # by viser client id (tests inspect them)
+        self.keys = SessionKeys()
         self._lock = threading.Lock()
 
     def start(self) -> SceneServer:
         # Explicit host: viser's default 0.0.0.0 would expose the scene on every interface.
-        server = viser.ViserServer(host=self.host, port=self.port,
-                                   verbose=False)
+        server = viser_server(host=self.host, port=self.port,
+                              page_dir=self.settings.data_dir / "scene-client")
         actual = server.get_port()
         if self.port != 0 and actual != self.port:
             # viser silently moves to port + 1 when the port is busy; invite links would break.
@@ -99,21 +106,38 @@ class SceneServer:
     def _connect(self, client: viser.ClientHandle) -> None:
         # A plain (thread-pool) callback: identification queries the database.
         assert self.server is not None
-        token = token_from_path(websocket_path(self.server, client))
-        if self._second_appointment(client, token):
+        path = websocket_path(self.server, client)
+        token, key = token_from_path(path), session_key_from_path(path)
+        if self._second_appointment(client, token,
+                                    None if key is None else self.keys.participant(key)):
             return
-        session = DemoSession(client, self.settings.db_url, time_scale=self.time_scale)
+        session = DemoSession(client, self.settings.db_url, time_scale=self.time_scale,
+                              keys=self.keys)
         with self._lock:
             self.sessions[client.client_id] = session
         try:
             if token is not None:
                 session.identify(token)
+            elif key is not None:
+                self._resume(session, key)
             else:
                 self._ask_code(session)
         except Exception:
             log.exception("scene session of client %d failed to start", client.client_id)
             screens.message(client, "Something went wrong", "Please reload the page or "
                             "contact the experimenter.")
+
+    def _resume(self, session: DemoSession, key: str) -> None:
+        """A reload of an identified tab: its session key names the participant."""
+        pid = self.keys.participant(key)
+        participant = None
+        if pid is not None:
+            with session_scope(self.settings.db_url) as db:
+                participant = db.get(Participant, pid)
+        if participant is None or participant.withdrawn_at is not None:
+            session.identify(None)  # the invalid-link screen
+            return
+        session.start_for(participant)
 
     def _ask_code(self, session: DemoSession, error: str | None = None) -> None:
         def entered(code: str) -> None:

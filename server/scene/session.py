@@ -19,7 +19,7 @@ from demos.stroke import Stroke
 from server.db import session_scope
 from server.errors import AppError, NotFound
 from server.models import Participant
-from server.scene import screens
+from server.scene import screens, views
 from server.scene.demo_progress import DemoProgress, load_demo_progress
 from server.scene.drawing import Drawing
 from server.scene.keys import SessionKeys
@@ -31,13 +31,7 @@ from server.scene.panel import (
     speed_text,
 )
 from server.scene.player import EpisodePlayer
-from server.scene.scene_math import (
-    DEFAULT_SPEED,
-    VIEWS,
-    camera_preset,
-    turn_head,
-    view_of_camera,
-)
+from server.scene.scene_math import DEFAULT_SPEED, VIEWS
 from server.scene.stage import Stage, build_stage, mark_problems
 from server.services import demos, participants, sessions, surveys
 from sim.layout import get_layout
@@ -150,7 +144,7 @@ class DemoSession:
                 self.keys.forget(self.participant_id)
             self._invalid()
 
-    def _participant(self, db) -> Participant:
+    def _participant(self, db) -> Participant:  # NotFound once withdrawn
         return participants.get_participant(db, self.participant_id)
 
     def _agreed(self) -> None:
@@ -270,34 +264,18 @@ class DemoSession:
         if self.stage is None:
             return
         self.view = name
-        cam = camera_preset(name, self.stage.layout, self.stage.scenario,
-                            aspect=self.client.camera.aspect or 1.6,
-                            width_px=self.client.camera.image_width or None)
-        self.camera_pose = cam
-        with self.client.atomic():
-            self.client.camera.up_direction = cam.up
-            self.client.camera.position = cam.position
-            self.client.camera.look_at = cam.look_at
+        self.camera_pose = views.apply(self.client, self.stage, name)
         if self.panel is not None:
             self.panel.view.label = f"View: {VIEWS[name]}"  # the active one, marked
             self.panel.turn_left.visible = self.panel.turn_right.visible = name == "human"
 
     def _turn_head(self, angle: float) -> None:
-        """Look around from the human's eye point (as turning one's head in VR)."""
-        if self.stage is None or self.view != "human":
-            return
-        eye = tuple(self.client.camera.position)
-        look = turn_head(eye, tuple(self.client.camera.look_at), angle)
-        self.client.camera.look_at = look
+        if self.stage is not None and self.view == "human":
+            views.turn_head(self.client, angle)
 
     def _camera_view(self) -> str:
         """The view the camera really is in now (recorded with every drawn point)."""
-        st = self.stage
-        if st is None:
-            return self.view
-        cam = self.client.camera
-        return view_of_camera(cam.position, cam.look_at, st.layout, st.scenario,
-                              aspect=cam.aspect or 1.6, width_px=cam.image_width or None)
+        return self.view if self.stage is None else views.real_view(self.client, self.stage)
 
     def _start_drawing(self) -> None:
         assert self.panel is not None and self.drawing is not None and self.stage is not None
@@ -454,8 +432,7 @@ class DemoSession:
     # -- questionnaire and end ----------------------------------------------------------------
     def _questionnaire(self) -> None:
         self.state = "questionnaire"
-        if self.panel is not None:
-            self.panel = None
+        self.panel = None
         self.client.gui.reset()
         screens.panel_note(self.client, "**Almost done:** three short questions.")
         screens.questionnaire(self.client, DEMO_INTERFACE, self._submit_answers)
@@ -469,6 +446,9 @@ class DemoSession:
                                        session_id=self.session_id)
                 if self.session_id is not None:
                     sessions.end_session(db, participant=participant, session_id=self.session_id)
+        except NotFound:
+            self._withdrawn()
+            return None
         except AppError as err:
             return str(err)
         self.session_id = None

@@ -10,11 +10,13 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import numpy as np
 import trimesh
 import viser
 import viser.transforms as tf
 
 from server.scene.scene_math import hex_rgb
+from sim.config import NavConfig
 from sim.layout import Layout, Scenario
 from sim.robot import ROBOT_HEIGHT, ROBOT_RADIUS
 
@@ -63,6 +65,55 @@ def mark_problems(client: viser.ClientHandle, spots: list[tuple[float, float] | 
         client.scene.add_label(f"{PROBLEMS}/{i}/label", str(i), position=(0.0, 0.0, 0.35))
 
 
+FOV_HALF_ANGLE = math.radians(60.0)  # (decision) the wedge: where a person notices a robot
+FOV_RADIUS = 1.2  # m, the wedge's reach on the floor (a cue, not a sensor)
+
+
+def _fov_wedge(half_angle: float, radius: float, n: int = 24) -> tuple[np.ndarray, np.ndarray]:
+    """A flat fan on the floor, apex at the origin, opening along +x."""
+    a = np.linspace(-half_angle, half_angle, n)
+    verts = np.vstack([[0.0, 0.0, 0.0], np.column_stack(
+        [radius * np.cos(a), radius * np.sin(a), np.zeros(n)])])
+    faces = np.column_stack([np.zeros(n - 1), np.arange(1, n), np.arange(2, n + 1)])
+    return verts, faces.astype(np.int32)
+
+
+def _human(s, root: str, scenario: Scenario) -> list:
+    """A standing person whose front shows at a glance from any view: shoulders wider than
+    deep, feet pointing forward, a face (eyes, nose), and a field-of-view wedge on the floor.
+    The torso's half-width is the collision disc's radius (NavConfig.human_radius)."""
+    hx, hy, hyaw = scenario.human
+    rgb = hex_rgb(scenario.color)
+    skin, dark = (240, 205, 170), (40, 40, 50)
+    r = NavConfig().human_radius
+    h = f"{root}/human"
+    nodes = [s.add_frame(h, show_axes=False, position=(hx, hy, 0.0),
+                         wxyz=tf.SO3.from_z_radians(hyaw).wxyz)]
+    add = nodes.append
+    add(s.add_box(f"{h}/torso", color=rgb, dimensions=(0.24, 2 * r, 0.62),
+                  position=(0.0, 0.0, 1.08)))
+    for side, y in (("left", 0.1), ("right", -0.1)):
+        add(s.add_cylinder(f"{h}/leg_{side}", radius=0.07, height=0.78, color=dark,
+                           position=(0.0, y, 0.39)))
+        add(s.add_box(f"{h}/foot_{side}", color=dark, dimensions=(0.26, 0.1, 0.06),
+                      position=(0.08, y, 0.03)))  # toes forward
+    add(s.add_icosphere(f"{h}/head", radius=0.11, color=skin, position=(0.0, 0.0, 1.52)))
+    for side, y in (("left", 0.04), ("right", -0.04)):
+        add(s.add_icosphere(f"{h}/eye_{side}", radius=0.018, color=dark,
+                            position=(0.1, y, 1.55)))
+    add(s.add_box(f"{h}/nose", color=skin, dimensions=(0.06, 0.03, 0.04),
+                  position=(0.12, 0.0, 1.5)))
+    verts, faces = _fov_wedge(FOV_HALF_ANGLE, FOV_RADIUS)
+    add(s.add_mesh_simple(f"{h}/view", verts, faces, color=rgb, opacity=0.25, side="double",
+                          position=(0.0, 0.0, 0.004), cast_shadow=False,
+                          receive_shadow=False))
+    arrow = _cone(0.1, 0.3)
+    add(s.add_mesh_simple(f"{h}/arrow", arrow.vertices, arrow.faces, color=rgb,
+                          position=(FOV_RADIUS + 0.05, 0.0, 0.03),
+                          wxyz=tf.SO3.from_y_radians(math.pi / 2).wxyz))
+    return nodes
+
+
 def _cone(radius: float, height: float) -> trimesh.Trimesh:
     # viser has no add_cone; trimesh's cone has its base at z = 0 and its tip at +z.
     return trimesh.creation.cone(radius=radius, height=height, sections=24)
@@ -95,24 +146,7 @@ def build_stage(client: viser.ClientHandle, layout: Layout, scenario: Scenario,
                                dimensions=(sx, sy, height), position=(cx, cy, height / 2),
                                wxyz=tf.SO3.from_z_radians(float(layout.box_yaw[i])).wxyz))
 
-    # The human: body, head and nose in the scenario's colour, plus a floor arrow, so the
-    # facing direction is obvious from any camera preset.
-    hx, hy, hyaw = scenario.human
-    rgb = hex_rgb(scenario.color)
-    human = s.add_frame(f"{root}/human", show_axes=False, position=(hx, hy, 0.0),
-                        wxyz=tf.SO3.from_z_radians(hyaw).wxyz)
-    nodes.append(human)
-    nodes.append(s.add_cylinder(f"{root}/human/body", radius=0.2, height=1.35, color=rgb,
-                                position=(0.0, 0.0, 0.675)))
-    nodes.append(s.add_icosphere(f"{root}/human/head", radius=0.12, color=(240, 205, 170),
-                                 position=(0.0, 0.0, 1.5)))
-    nodes.append(s.add_box(f"{root}/human/nose", color=rgb, dimensions=(0.12, 0.05, 0.05),
-                           position=(0.15, 0.0, 1.5)))
-    nose_cone = _cone(0.12, 0.35)
-    nodes.append(s.add_mesh_simple(
-        f"{root}/human/arrow", nose_cone.vertices, nose_cone.faces, color=rgb,
-        position=(0.3, 0.0, 0.03),
-        wxyz=tf.SO3.from_y_radians(math.pi / 2).wxyz))  # tip along +x: the way the human faces
+    nodes += _human(s, root, scenario)
 
     # The robot: a dark disc with a white front marker; the frame is what replays move.
     rx, ry, ryaw = scenario.robot_start

@@ -231,7 +231,7 @@ def test_unknown_token_sees_only_a_message_and_code_fallback_works(env: Env, con
     page = context.new_page()
     base = env.settings.scene_url
     open_scene(page, f"{base}/?websocket={base.replace('http', 'ws')}/p/not-a-real-token-x",
-               text="This link is not valid")
+               text="This link is no longer valid")
     shot(page, "07_invalid_link")
     assert page.get_by_role("button", name="I agree").count() == 0
     assert page.get_by_role("button", name="Watch replay").count() == 0
