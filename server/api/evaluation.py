@@ -116,3 +116,22 @@ def real_robot_survey(participant_id: int, body: RealRobotSurvey, db: SessionDep
         db, participant=participants.get_participant(db, participant_id), answers=body.answers,
         actor=who.actor)
     return {"questionnaire": "real_robot", "stored": len(rows), "session_id": rows[0].session_id}
+
+
+@router.get("/studies/{study_id}/evaluation-episodes")
+def export_episodes(study_id: int, db: SessionDep, _: CurrentExperimenter,
+                    format: Literal["csv", "json"] = "csv"):  # noqa: A002 - the contract
+    """Every stored evaluation episode of the study: provenance and navigation metrics."""
+    import pandas as pd
+    from fastapi.responses import PlainTextResponse
+
+    from study.tables import to_csv
+
+    studies.get_study(db, study_id)
+    rows = evaluation.episode_rows(db, study_id=study_id)
+    if format == "json":
+        return {"study_id": study_id, "rows": rows}
+    table = pd.DataFrame(rows, columns=list(rows[0]) if rows else list(
+        evaluation.EPISODE_COLUMNS))
+    return PlainTextResponse(to_csv(table), media_type="text/csv", headers={
+        "Content-Disposition": f'attachment; filename="study_{study_id}_evaluation_episodes.csv"'})

@@ -447,3 +447,31 @@ def record_real_robot(db: Session, *, participant: Participant, answers: dict[st
           record_id=s.id, detail={"items": len(rows)})
     db.commit()
     return rows
+
+
+# -- the per-episode navigation metrics, for the analysis and the exports -----------------------
+EPISODE_COLUMNS = ("participant", "condition", "label_shown", "position", "layout", "scenario",
+                   "outcome", "steps", "controller", "policy_id", "checkpoint_sha256",
+                   "layout_hash", "seed")
+
+
+def episode_rows(db: Session, *, study_id: int) -> list[dict[str, Any]]:
+    """One row per stored evaluation episode of a study's (non-withdrawn) participants, with
+    the condition unblinded, its label and position, the provenance and every metric."""
+    q = (select(EvaluationEpisode, Evaluation, Participant.code)
+         .join(Evaluation, Evaluation.id == EvaluationEpisode.evaluation_id)
+         .join(Participant, Participant.id == Evaluation.participant_id)
+         .where(Participant.study_id == study_id, Participant.withdrawn_at.is_(None))
+         .order_by(Participant.id, EvaluationEpisode.id))
+    rows = []
+    for ep, ev, code in db.execute(q):
+        c = ep.controller
+        rows.append({"participant": code, "condition": ep.condition,
+                     "label_shown": ev.labels.get(ep.condition),
+                     "position": ev.order.index(ep.condition) + 1, "layout": ep.layout,
+                     "scenario": ep.scenario, "outcome": ep.outcome, "steps": ep.steps,
+                     "controller": c.get("name", c.get("kind")),
+                     "policy_id": c.get("policy_id"),
+                     "checkpoint_sha256": c.get("checkpoint_sha256"),
+                     "layout_hash": ep.layout_hash, "seed": ep.seed, **ep.metrics})
+    return rows

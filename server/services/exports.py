@@ -57,19 +57,28 @@ def answer_rows(db: Session, *, study_id: int) -> list[dict[str, Any]]:
 
     One dict per answer with the keys of :data:`study.tables.ANSWER_COLUMNS`.
     """
+    from server.models.evaluation import EvaluationRating, EvaluationRatingResponse
+
     get_study(db, study_id)
-    q = (select(SurveyResponse, Participant.code, StudySession.kind)
+    # an answer given in the evaluation session carries its rating's label, position and
+    # episodes; one given elsewhere (REST, another questionnaire) has none
+    q = (select(SurveyResponse, Participant.code, StudySession.kind, EvaluationRating)
          .join(Participant, Participant.id == SurveyResponse.participant_id)
          .outerjoin(StudySession, StudySession.id == SurveyResponse.session_id)
+         .outerjoin(EvaluationRatingResponse,
+                    EvaluationRatingResponse.response_id == SurveyResponse.id)
+         .outerjoin(EvaluationRating, EvaluationRating.id == EvaluationRatingResponse.rating_id)
          .where(_active(study_id))
          .order_by(SurveyResponse.id))
     rows = []
-    for r, code, kind in db.execute(q):
+    for r, code, kind, rating in db.execute(q):
         polarity, _ = item_polarity(r.questionnaire, r.item)
         rows.append({"participant": code, "questionnaire": r.questionnaire, "item": r.item,
                      "polarity": polarity, "score": r.score, "condition": r.condition,
-                     "label_shown": None, "position": None, "session_id": r.session_id,
-                     "session_kind": kind, "episodes_rated": None,
+                     "label_shown": rating.label if rating else None,
+                     "position": rating.position if rating else None,
+                     "session_id": r.session_id, "session_kind": kind,
+                     "episodes_rated": len(rating.episodes_rated) if rating else None,
                      "time": r.created_at.isoformat()})
     return rows
 

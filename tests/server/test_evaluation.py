@@ -171,6 +171,20 @@ def test_the_queue_task_stores_every_episode_with_provenance(server: Server, con
     mine = server.client.get(f"{API}/participants/{p.id}/evaluation", headers=p.headers).json()
     assert set(mine) == {"status", "opened", "steps_done", "steps_total", "finished"}
     assert mine["steps_total"] == 28 and mine["steps_done"] == 0
+    # the per-episode navigation metrics export (unblinded, experimenters only)
+    r = server.client.get(f"{API}/studies/{study['id']}/evaluation-episodes",
+                          params={"format": "json"}, headers=server.exp)
+    rows = r.json()["rows"]
+    assert len(rows) == 24 and {row["participant"] for row in rows} == {p.code}
+    assert {row["position"] for row in rows if row["condition"] == ev["order"][0]} == {1}
+    assert all(row["label_shown"] == ev["labels"][row["condition"]] for row in rows)
+    assert all(isinstance(row["min_human_distance"], float) for row in rows)
+    csv = server.client.get(f"{API}/studies/{study['id']}/evaluation-episodes",
+                            headers=server.exp).text
+    assert csv.splitlines()[0].startswith("participant,condition,label_shown,position")
+    assert len(csv.splitlines()) == 25
+    assert server.client.get(f"{API}/studies/{study['id']}/evaluation-episodes",
+                             headers=p.headers).status_code == 403
 
 
 def test_real_robot_questionnaire_entered_by_the_experimenter(server: Server) -> None:
@@ -193,3 +207,46 @@ def test_real_robot_questionnaire_entered_by_the_experimenter(server: Server) ->
     with session_scope(server.settings.db_url) as db:
         ev = db.query(AuditEvent).filter_by(action="real_robot.survey").one()
         assert ev.actor.startswith("experimenter:")
+
+
+def test_ratings_carry_condition_position_label_and_episodes(server: Server,
+                                                            consumer) -> None:
+    """The scene's service calls: every step committed; a rating out of turn or with bad
+    answers is refused and writes nothing; the answers reach the long export with their
+    label, position and episodes rated."""
+    from server.db import session_scope
+    from server.errors import Conflict, Invalid
+    from server.models import Participant as Row
+    from server.models.evaluation import EvaluationRating
+    from server.services import evaluation
+    from server.services.exports import answer_rows
+
+    study = server.study()
+    p = server.participant(study["id"])
+    install(server.settings, p.id, preset="paper")
+    prepare(server, p)
+    ev = wait_ready(server, p)
+    answers = {"q1_comfort": 4, "q2_unpleasant_closeness": 2, "q3_preference_reflected": 5}
+    with session_scope(server.settings.db_url) as db:
+        e = evaluation.get_evaluation(db, db.get(Row, p.id))
+        sid = evaluation.start_session(db, ev=e)
+        assert evaluation.start_session(db, ev=e) == sid  # a reload keeps the session
+        with pytest.raises(Conflict, match="not the ones the session asks for now"):
+            evaluation.submit_rating(db, ev=e, at=0, answers=answers)
+        for at in range(8):
+            assert evaluation.advance(db, ev=e, at=at) == at + 1
+        assert evaluation.advance(db, ev=e, at=3) == 8  # a stale click changes nothing
+        with pytest.raises(Invalid, match="missing answer"):
+            evaluation.submit_rating(db, ev=e, at=8, answers={"q1_comfort": 4})
+        db.rollback()
+        assert db.query(EvaluationRating).count() == 0 and e.cursor == 8
+        rating = evaluation.submit_rating(db, ev=e, at=8, answers=answers)
+        assert (rating.condition, rating.position, rating.label) == (
+            ev["order"][0], 1, ev["labels"][ev["order"][0]])
+        assert len(rating.episodes_rated) == 8 and rating.session_id == sid
+        assert e.cursor == 9
+        rows = [r for r in answer_rows(db, study_id=study["id"]) if r["participant"] == p.code]
+    assert len(rows) == 3
+    assert {(r["condition"], r["label_shown"], r["position"], r["episodes_rated"])
+            for r in rows} == {(ev["order"][0], ev["labels"][ev["order"][0]], 1, 8)}
+    assert all(r["session_kind"] == "evaluation" for r in rows)
