@@ -7,6 +7,7 @@ import re
 from datetime import datetime
 from typing import Annotated, Any
 
+from fastapi import Query
 from pydantic import (
     AliasChoices,
     AllowInfNan,
@@ -251,3 +252,53 @@ class SurveyPublic(BaseModel):
     questionnaire: str
     condition: Condition | None
     stored: int
+
+
+# -- lists (issue 19 item 11): paginated, newest last (by id, which is never reused) ------------
+Limit = Annotated[int, Query(ge=1, le=200, description="at most this many items")]
+Offset = Annotated[int, Query(ge=0, description="skip this many items first")]
+
+
+class _Page(BaseModel):
+    total: int = Field(description="how many items there are in all")
+    limit: int
+    offset: int
+
+
+class JobsPublic(_Page):
+    items: list[JobPublic]
+
+
+class PoliciesPublic(_Page):
+    items: list[PolicyPublic]
+
+
+class SessionsPublic(_Page):
+    items: list[SessionPublic]
+
+
+class ScenarioProgress(BaseModel):
+    scenario: int
+    kept: int = Field(description="kept demonstrations")
+    discarded: int
+    needed: int = Field(description="kept demonstrations still missing (0: done)")
+
+
+class LayoutProgress(BaseModel):
+    layout: str
+    scenarios: list[ScenarioProgress]
+    complete: bool = Field(description="every scenario has the study's kept demos")
+
+
+class QuestionnaireDone(BaseModel):
+    questionnaire: str
+    condition: Condition | None
+    answers: int = Field(description="items answered")
+
+
+class ParticipantProgress(BaseModel):
+    participant_id: int
+    demos_per_scenario: int
+    layouts: list[LayoutProgress]
+    questionnaires: list[QuestionnaireDone]
+    demographics: bool = Field(description="the demographics form was answered")

@@ -6,7 +6,12 @@ from fastapi import Response
 
 from server.api.routing import resource_router
 from server.deps import CurrentExperimenter, PrincipalDep, SessionDep, SettingsDep, owned
-from server.schemas import ParticipantCreate, ParticipantCreated, ParticipantPublic
+from server.schemas import (
+    ParticipantCreate,
+    ParticipantCreated,
+    ParticipantProgress,
+    ParticipantPublic,
+)
 from server.services import participants
 
 router = resource_router(tag="participants")
@@ -34,6 +39,14 @@ def get_participant(participant_id: int, db: SessionDep, who: PrincipalDep):
     """Show a participant (a participant sees only themselves)."""
     owned(who, participant_id)
     return participants.get_participant(db, participant_id)
+
+
+@router.get("/participants/{participant_id}/progress", response_model=ParticipantProgress)
+def get_progress(participant_id: int, db: SessionDep, who: PrincipalDep):
+    """Show a participant's progress: kept demos per layout and scenario, questionnaires."""
+    owned(who, participant_id)
+    return participants.progress(db, participant=participants.get_participant(db,
+                                                                               participant_id))
 
 
 @router.post("/participants/{participant_id}/consent", response_model=ParticipantPublic)

@@ -6,10 +6,10 @@ from fastapi import status
 from sqlalchemy.orm import Session
 
 from server.api.routing import resource_router
-from server.deps import CurrentExperimenter, PrincipalDep, SessionDep, SettingsDep
+from server.deps import CurrentExperimenter, PrincipalDep, SessionDep, SettingsDep, owned
 from server.models import TrainingJob
-from server.schemas import JobCreate, JobPublic, Progress
-from server.services import participants, training
+from server.schemas import JobCreate, JobPublic, JobsPublic, Limit, Offset, Progress
+from server.services import listing, participants, studies, training
 from server.worker import enqueue_job
 
 router = resource_router(tag="training")
@@ -36,6 +36,28 @@ def create_job(participant_id: int, body: JobCreate, db: SessionDep, settings: S
                               overrides=body.overrides, actor=who.actor)
     enqueue_job(settings, job.id)  # after the commit: a worker always finds the row
     return _job_public(db, job)
+
+
+@router.get("/participants/{participant_id}/training-jobs", response_model=JobsPublic)
+def list_participant_jobs(participant_id: int, db: SessionDep, who: PrincipalDep,
+                          limit: Limit = 50, offset: Offset = 0):
+    """List a participant's training jobs, oldest first (paginated)."""
+    owned(who, participant_id)
+    participants.get_participant(db, participant_id)
+    rows, total = listing.list_jobs(db, participant_id=participant_id, limit=limit,
+                                    offset=offset)
+    return JobsPublic(items=[_job_public(db, j) for j in rows], total=total, limit=limit,
+                      offset=offset)
+
+
+@router.get("/studies/{study_id}/training-jobs", response_model=JobsPublic)
+def list_study_jobs(study_id: int, db: SessionDep, _: CurrentExperimenter,
+                    limit: Limit = 50, offset: Offset = 0):
+    """List a study's training jobs, oldest first (paginated)."""
+    studies.get_study(db, study_id)
+    rows, total = listing.list_jobs(db, study_id=study_id, limit=limit, offset=offset)
+    return JobsPublic(items=[_job_public(db, j) for j in rows], total=total, limit=limit,
+                      offset=offset)
 
 
 @router.get("/training-jobs/{job_id}", response_model=JobPublic)

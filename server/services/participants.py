@@ -7,7 +7,7 @@ import re
 import shutil
 from pathlib import Path
 
-from sqlalchemy import Table, and_, delete, or_, select
+from sqlalchemy import Table, and_, delete, func, or_, select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
@@ -15,9 +15,11 @@ from server.errors import Conflict, Invalid
 from server.models import (
     AuditEvent,
     Base,
+    Demonstration,
     Participant,
     Policy,
     Study,
+    SurveyResponse,
     TrainingJob,
     utcnow,
 )
@@ -29,6 +31,7 @@ from server.services.lookup import get_or_404
 from server.services.studies import get_study
 from server.services.training import job_dir
 from server.settings import Settings
+from sim.layout import LayoutError, get_layout
 
 CODE_RE = re.compile(r"^[A-Za-z0-9_-]{1,32}$")
 
@@ -205,3 +208,36 @@ def reapply_withdrawal(db: Session, *, record: WithdrawalRecord, settings: Setti
     truncate_wal(db)
     for d in dirs:
         shutil.rmtree(d, ignore_errors=True)
+
+
+def progress(db: Session, *, participant: Participant) -> dict:
+    """Where a participant stands: kept and discarded demos per layout and scenario (the study's
+    layouts, and any other they drew in), the questionnaires answered, the demographics."""
+    from study.protocol import DEMO_LAYOUTS
+
+    need = participant.study.demos_per_scenario
+    counts: dict[tuple[str, int, bool], int] = {
+        (layout, scenario, kept): n for layout, scenario, kept, n in db.execute(
+            select(Demonstration.layout, Demonstration.scenario, Demonstration.kept,
+                   func.count()).where(Demonstration.participant_id == participant.id)
+            .group_by(Demonstration.layout, Demonstration.scenario, Demonstration.kept))}
+    layouts = list(DEMO_LAYOUTS) + sorted({k[0] for k in counts} - set(DEMO_LAYOUTS))
+    out = []
+    for name in layouts:
+        try:
+            n_scenarios = len(get_layout(name).scenarios)
+        except LayoutError:  # a layout file removed since: its scenarios as drawn
+            n_scenarios = 1 + max(k[1] for k in counts if k[0] == name)
+        scenarios = [{"scenario": s, "kept": counts.get((name, s, True), 0),
+                      "discarded": counts.get((name, s, False), 0)} for s in range(n_scenarios)]
+        for s in scenarios:
+            s["needed"] = max(0, need - s["kept"])
+        out.append({"layout": name, "scenarios": scenarios,
+                    "complete": all(s["needed"] == 0 for s in scenarios)})
+    answered = [{"questionnaire": q, "condition": c, "answers": n} for q, c, n in db.execute(
+        select(SurveyResponse.questionnaire, SurveyResponse.condition, func.count())
+        .where(SurveyResponse.participant_id == participant.id)
+        .group_by(SurveyResponse.questionnaire, SurveyResponse.condition)
+        .order_by(func.min(SurveyResponse.id)))]
+    return {"participant_id": participant.id, "demos_per_scenario": need, "layouts": out,
+            "questionnaires": answered, "demographics": participant.demographics is not None}

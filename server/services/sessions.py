@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from server.errors import Invalid
@@ -33,3 +34,13 @@ def end_session(db: Session, *, participant: Participant, session_id: int) -> St
         s.ended_at = utcnow()
         db.commit()
     return s
+
+
+def list_sessions(db: Session, *, participant: Participant, limit: int,
+                  offset: int) -> tuple[list[StudySession], int]:
+    """A participant's sessions, oldest first, one page."""
+    from server.services.listing import paginate
+
+    q = select(StudySession).where(StudySession.participant_id == participant.id) \
+        .order_by(StudySession.id)
+    return paginate(db, q, limit=limit, offset=offset)
