@@ -47,6 +47,7 @@ HEALTH_RESPONSES: dict[int | str, dict[str, Any]] = {
 }
 
 DESCRIPTIONS = {
+    "400": "the body cannot be parsed (not JSON, or not UTF-8)",
     "401": "no token, or an invalid, expired or revoked one",
     "403": "the token does not reach this: a participant's token reaches their own data only, "
            "and some actions need an experimenter (or an admin)",
@@ -74,7 +75,7 @@ def _statuses(method: str, path: str, op: dict[str, Any]) -> list[str]:
     if writes or any(part in path for part in _STATEFUL_GETS):
         out.append("409")
     if "requestBody" in op:
-        out.append("413")
+        out += ["400", "413"]
     if op.get("parameters") or "requestBody" in op:
         out.append("422")
     if path.endswith("/auth/login"):
