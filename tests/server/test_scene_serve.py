@@ -27,7 +27,7 @@ def _get(url: str) -> int:
 def test_serve_starts_and_stops_the_scene_beside_the_api(tmp_path: Path) -> None:
     port, scene_port = free_port(), free_port()
     proc = Proc("serve", ["serve", "--port", str(port), "--scene-port", str(scene_port),
-                          "--workers", "0"], tmp_path)
+                          "--workers", "0", "--create-db"], tmp_path)  # a fresh data dir
     with running(proc):
         wait_for(lambda: _get(f"http://127.0.0.1:{port}/healthz") == 200, timeout=90,
                  what="the API", procs=[proc])
