@@ -28,6 +28,9 @@ from tests.browser.conftest import (
 )
 
 # Through the corridor, from the robot (0.6, 1.1) past the human (4.0, 0.4) to the cone.
+# Keep processes the stroke again, in the server's stroke-process pool: its first use starts
+# the pool's processes, which on a loaded 2-core machine takes tens of seconds.
+KEEP_MS = 90_000
 GOOD = [(0.6, 1.1), (2.0, 1.4), (4.0, 1.6), (6.0, 1.4), (7.3, 1.1)]
 
 
@@ -41,6 +44,12 @@ def typed(env: Env, text: str) -> bool:
     return any(isinstance(h, viser.GuiTextHandle) and h.value == text
                for sess in list(env.scene.sessions.values())
                for h in list(sess.client.gui._gui_input_handle_from_uuid.values()))
+
+
+def replaying(s) -> None:
+    """Wait until the stroke is processed; it must not be rejected (the reasons if it is)."""
+    wait_for(lambda: s.state in ("replay", "review", "rejected"), 30, what="the processing")
+    assert s.state != "rejected", (s.rejection.codes, s.panel.status.content)
 
 
 def tap(page, name: str) -> None:
@@ -89,6 +98,7 @@ def test_draw_with_hotkeys_replay_redo_keep_and_resume(env: Env, context) -> Non
     # First try: replay, skipped to the end, then Redo -> nothing stored.
     drag(page, s, GOOD)
     page.get_by_role("button", name="Watch replay").click()
+    replaying(s)
     tap(page, "Skip to the end")
     wait_for(lambda: s.state == "review", timeout=30, what="the end of the replay")
     page.get_by_role("button", name="Redo").click()
@@ -111,7 +121,7 @@ def test_draw_with_hotkeys_replay_redo_keep_and_resume(env: Env, context) -> Non
     wait_for(lambda: s.state == "review", timeout=60, what="the end of the replay")
     assert kept(env, pid) == []  # nothing is stored before Keep
     page.get_by_role("button", name="Keep").click()
-    label(page, "corridor, pair 1 of 4, demo 2 of 3")
+    label(page, "corridor, pair 1 of 4, demo 2 of 3", timeout=KEEP_MS)
     rows = kept(env, pid)
     assert len(rows) == 1 and rows[0].kept
     assert (rows[0].layout, rows[0].scenario, rows[0].view) == ("corridor", 0, "top")
@@ -126,7 +136,7 @@ def test_draw_with_hotkeys_replay_redo_keep_and_resume(env: Env, context) -> Non
     page.reload()
     page.get_by_role("button", name="Start").first.wait_for(timeout=30_000)
     page.get_by_role("button", name="Start").click()
-    label(page, "corridor, pair 1 of 4, demo 2 of 3")
+    label(page, "corridor, pair 1 of 4, demo 2 of 3", timeout=KEEP_MS)
 
 
 def test_stroke_into_the_human_is_rejected_with_its_reason(env: Env, context) -> None:
@@ -172,10 +182,12 @@ def test_two_participants_do_not_see_each_other(env: Env, browser) -> None:
         assert "/drawing/path" in a.client.scene._handle_from_node_name
         assert "/drawing/path" not in b.client.scene._handle_from_node_name
         page_a.get_by_role("button", name="Watch replay").click()
+        replaying(a)
+        tap(page_a, "Skip to the end")
         wait_for(lambda: a.state == "review", timeout=30, what="A's replay")
         assert b.state == "drawing" and b.stage.robot.position[0] == pytest.approx(0.6)
         page_a.get_by_role("button", name="Keep").click()
-        label(page_a, "corridor, pair 1 of 4, demo 2 of 3")
+        label(page_a, "corridor, pair 1 of 4, demo 2 of 3", timeout=KEEP_MS)
         label(page_b, "corridor, pair 1 of 4, demo 1 of 3")
         assert not page_b.get_by_text("demo 2 of 3").count()
         assert len(kept(env, pid_a)) == 1 and kept(env, pid_b) == []

@@ -10,7 +10,7 @@ from server.db import session_scope
 from server.scene.scene_math import SPEED_DOWN_KEY, SPEED_UP_KEY
 from server.services import participants
 from tests.browser.conftest import Env, _press, drag, shot, wait_for
-from tests.browser.test_scene_browser import GOOD, kept, label, start_drawing, tap
+from tests.browser.test_scene_browser import GOOD, KEEP_MS, kept, label, start_drawing, tap
 
 
 def test_speed_keys_ramp_the_speed_and_skip_then_keep(env: Env, context) -> None:
@@ -27,7 +27,7 @@ def test_speed_keys_ramp_the_speed_and_skip_then_keep(env: Env, context) -> None
     tap(page, "Skip to the end")
     page.get_by_role("button", name="Keep").wait_for(timeout=30_000)  # Keep follows a skip
     page.get_by_role("button", name="Keep").click()
-    label(page, "corridor, pair 1 of 4, demo 2 of 3")
+    label(page, "corridor, pair 1 of 4, demo 2 of 3", timeout=KEEP_MS)
     (row,) = kept(env, pid)
     assert row.stroke["replay"] == "skipped"
     speeds = np.array(Stroke.model_validate(row.stroke).points)[:, 2]
