@@ -41,6 +41,9 @@ class Settings(BaseSettings):
     # start on a missing database (create it) only when told to: a vanished data directory must
     # not silently become a new empty study database (`make run` passes --create-db)
     create_db: bool = False
+    # stroke processing runs in this many processes beside the API (None: cores - 1, at least
+    # 1; 0: in the request's own thread, as before, kept for `navstudy bench api`'s baseline)
+    stroke_processes: int | None = Field(default=None, ge=0, le=256)
 
     @property
     def db_url(self) -> str:

@@ -2,12 +2,10 @@
 
 from __future__ import annotations
 
-import time
-
 from fastapi import Response
 
 from server.api.routing import resource_router
-from server.deps import PrincipalDep, SessionDep, owned
+from server.deps import PrincipalDep, SessionDep, SettingsDep, owned
 from server.schemas import DemoPatch, DemoPublic, StrokeCreate
 from server.services import demos, participants
 
@@ -18,14 +16,19 @@ router = resource_router(tag="demonstrations")
              status_code=201,
              responses={422: {"description": "the stroke is rejected; detail says why"}})
 def submit_demo(participant_id: int, stroke: StrokeCreate, db: SessionDep, who: PrincipalDep,
-                response: Response, session_id: int | None = None):
+                settings: SettingsDep, response: Response, session_id: int | None = None):
     """Submit a drawn stroke; it is processed and stored, or rejected with the reason."""
     owned(who, participant_id)
-    t0 = time.perf_counter()
-    row = demos.submit_demo(db, participant=participants.get_participant(db, participant_id),
-                            stroke=stroke, session_id=session_id, actor=who.actor)
-    # the stroke processing time, so clients (and `navstudy bench api`) can tell it apart
-    response.headers["Server-Timing"] = f"processing;dur={(time.perf_counter() - t0) * 1e3:.2f}"
+    timings: dict[str, float] = {}
+    try:
+        row = demos.submit_demo(db, participant=participants.get_participant(db, participant_id),
+                                stroke=stroke, session_id=session_id, actor=who.actor,
+                                processes=settings.stroke_processes, timings=timings)
+    finally:
+        # the stroke processing time with its wait for the pool, so that clients (and
+        # `navstudy bench api`) can tell it apart from the rest of the request
+        if "processing_ms" in timings:
+            response.headers["Server-Timing"] = f"processing;dur={timings['processing_ms']:.2f}"
     return row
 
 

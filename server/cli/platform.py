@@ -111,16 +111,25 @@ def bench_api(
     strokes: Annotated[int, typer.Option(min=1)] = 10,
     think: Annotated[float, typer.Option(
         min=0.0, help="mean seconds between a participant's strokes (0: back to back)")] = 1.0,
+    baseline: Annotated[bool, typer.Option(
+        help="first run the same load with processing in the request threads")] = True,
+    processes: Annotated[int | None, typer.Option(
+        min=1, help="stroke-processing processes (default: cores - 1, at least 1)")] = None,
 ) -> None:
-    """Concurrent participants submitting strokes over HTTP."""
+    """Concurrent participants submitting strokes over HTTP, /healthz probed meanwhile."""
     from server.bench_api import bench_api as bench
 
-    r = bench(participants=participants, strokes=strokes, think_s=think)
+    r = bench(participants=participants, strokes=strokes, think_s=think, baseline=baseline,
+              processes=processes)
     if json:
         emit(r)
         return
-    print(f"{r['requests']} requests from {r['participants']} participants, {r['errors']} "
-          f"errors, {r['requests_per_s']} req/s; latency p50 {r['latency_ms']['p50']} ms, p99 "
-          f"{r['latency_ms']['p99']} ms; excluding processing p50 "
-          f"{r['latency_excluding_processing_ms']['p50']} ms, p99 "
-          f"{r['latency_excluding_processing_ms']['p99']} ms")
+    print(f"{r['participants']} participants x {r['strokes_each']} strokes, think {r['think_s']}"
+          f" s; target p99 <= {r['target_p99_ms']:.0f} ms: "
+          f"{'met' if r['target_met'] else 'NOT met'}")
+    for name, run in r["runs"].items():
+        ex, hz = run["latency_excluding_processing_ms"], run["healthz_ms"]
+        print(f"  {name}: {run['requests']} requests, {run['errors']} errors, "
+              f"{run['requests_per_s']} req/s; latency p50 {run['latency_ms']['p50']} ms, p99 "
+              f"{run['latency_ms']['p99']} ms; excluding processing p50 {ex['p50']} ms, p99 "
+              f"{ex['p99']} ms; /healthz p50 {hz['p50']} ms, p99 {hz['p99']} ms")

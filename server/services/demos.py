@@ -10,9 +10,15 @@ one of them carries no paths, and ``executed()`` processes its strokes again.
 
 from __future__ import annotations
 
+import atexit
 import hashlib
 import io
-from typing import NamedTuple
+import multiprocessing
+import os
+import threading
+import time
+from concurrent.futures import ProcessPoolExecutor
+from typing import Any, NamedTuple
 
 import numpy as np
 from sqlalchemy import select
@@ -76,20 +82,104 @@ def unpack_transitions(blob: bytes) -> tuple[Transitions, np.ndarray]:
     return stored.transitions, stored.execution
 
 
+# -- the stroke-processing pool ----------------------------------------------------------------
+# Processing a stroke (spline, 16 simulated executions) is pure-Python/numpy work that held the
+# GIL in the request threads: 24 participants at once gave /healthz 1.1 s. It runs in a pool of
+# processes instead (cores - 1, at least 1; issue 19 item 14), started on first use and gone
+# with the server: at exit normally, and within a second when the server is killed (each worker
+# watches its parent).
+_pool: ProcessPoolExecutor | None = None
+_pool_lock = threading.Lock()
+
+
+def pool_size(setting: int | None) -> int:
+    """The pool's processes for ``Settings.stroke_processes`` (0: no pool)."""
+    if setting is not None:
+        return setting
+    return max(1, (len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
+                   else os.cpu_count() or 1) - 1)
+
+
+def _watch_parent(parent: int) -> None:
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(0.5)
+        os._exit(0)  # the server is gone (even by kill -9): so is its pool
+    threading.Thread(target=watch, daemon=True, name="parent-watch").start()
+
+
+def _pool_for(processes: int) -> ProcessPoolExecutor:
+    global _pool
+    with _pool_lock:
+        if _pool is None:
+            # spawn, not fork: the server has threads (uvicorn, the scene) a fork would copy
+            _pool = ProcessPoolExecutor(max_workers=processes,
+                                        mp_context=multiprocessing.get_context("spawn"),
+                                        initializer=_watch_parent, initargs=(os.getpid(),))
+            atexit.register(shutdown_pool)
+        return _pool
+
+
+def shutdown_pool() -> None:
+    """Stop the pool's processes (at exit; tests)."""
+    global _pool
+    with _pool_lock:
+        pool, _pool = _pool, None
+    if pool is not None:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def pool_pids() -> list[int]:
+    """The pool's process ids (none before its first stroke)."""
+    with _pool_lock:
+        return [] if _pool is None else [p.pid for p in _pool._processes.values()]
+
+
+def _process(stroke: dict[str, Any]) -> tuple:
+    """Process one stroke (in a pool process or in the caller's thread): the row's fields, or
+    the rejection's problems (exceptions with their own ``__init__`` do not cross processes)."""
+    try:
+        demo = process_stroke(Stroke.model_validate(stroke))
+    except DemoRejected as rej:
+        return ("rejected", getattr(rej, "problems", None), rej.code, rej.reason)
+    return ("ok", demo.summary.to_dict(), demo.processing_version, demo.transitions.size,
+            pack_transitions(demo))
+
+
+def process(stroke: Stroke, *, processes: int | None = None) -> tuple:
+    """:func:`_process` in the pool (``processes`` as ``Settings.stroke_processes``)."""
+    n = pool_size(processes)
+    data = stroke.model_dump()
+    out = _process(data) if n == 0 else _pool_for(n).submit(_process, data).result()
+    if out[0] == "rejected":
+        _, problems, code, reason = out
+        raise DemoRejectedError(DemoRejected(problems) if problems is not None
+                                else DemoRejected(code, reason))
+    return out[1:]
+
+
 def submit_demo(db: Session, *, participant: Participant, stroke: Stroke,
-                session_id: int | None = None, actor: str | None = None) -> Demonstration:
-    """Process and store a stroke; a rejected stroke raises 422 and stores nothing."""
+                session_id: int | None = None, actor: str | None = None,
+                processes: int | None = None,
+                timings: dict[str, float] | None = None) -> Demonstration:
+    """Process and store a stroke; a rejected stroke raises 422 and stores nothing.
+
+    ``timings``, when given, gets ``processing_ms``: the wait for the pool plus the
+    processing (what `navstudy bench api` subtracts from a request's latency).
+    """
     if session_id is not None:
         get_session(db, session_id, participant=participant)
+    t0 = time.perf_counter()
     try:
-        demo = process_stroke(stroke)
-    except DemoRejected as rej:
-        raise DemoRejectedError(rej) from None
+        summary, version, n_transitions, blob = process(stroke, processes=processes)
+    finally:
+        if timings is not None:
+            timings["processing_ms"] = (time.perf_counter() - t0) * 1e3
     row = Demonstration(
         participant_id=participant.id, session_id=session_id, layout=stroke.layout,
         scenario=stroke.scenario, view=stroke.view, stroke=stroke.model_dump(),
-        summary=demo.summary.to_dict(), kept=True, processing_version=demo.processing_version,
-        n_transitions=demo.transitions.size, transitions=pack_transitions(demo))
+        summary=summary, kept=True, processing_version=version,
+        n_transitions=n_transitions, transitions=blob)
     db.add(row)
     db.flush()
     audit(db, actor=actor or f"participant:{participant.id}", action="demonstration.create",
@@ -155,6 +245,7 @@ def demo_set_hash(ds: DemoSet) -> str:
     return h.hexdigest()
 
 
-__all__ = ["DemoRejectedError", "DemoSummary", "submit_demo", "list_demos", "get_demo",
+__all__ = ["DemoRejectedError", "DemoSummary", "submit_demo", "process", "pool_size",
+           "pool_pids", "shutdown_pool", "list_demos", "get_demo",
            "set_kept", "demo_set", "demo_set_hash", "pack_transitions", "unpack_demo",
            "unpack_transitions", "StoredDemo", "BLOB_VERSION"]
