@@ -135,3 +135,12 @@ def export_episodes(study_id: int, db: SessionDep, _: CurrentExperimenter,
         evaluation.EPISODE_COLUMNS))
     return PlainTextResponse(to_csv(table), media_type="text/csv", headers={
         "Content-Disposition": f'attachment; filename="study_{study_id}_evaluation_episodes.csv"'})
+
+
+@router.get("/studies/{study_id}/evaluation-metrics/analysis")
+def analyze_metrics(study_id: int, db: SessionDep, _: CurrentExperimenter) -> dict:
+    """Paired tests between the conditions on each navigation metric of the episodes, per
+    layout (relative path length, minimum human distance, path area), with their settings."""
+    from server.services.analysis import analyze_episode_metrics
+
+    return analyze_episode_metrics(db, study_id=study_id)

@@ -76,3 +76,38 @@ def figure(db: Session, *, study_id: int, name: str, fmt: str = "png",
     buf = io.BytesIO()
     fig.savefig(buf, format=fmt, dpi=130)
     return buf.getvalue()
+
+
+# -- the navigation metrics of the evaluation episodes (issue 15: Fig. 4 e-g's tests) -----------
+NAVIGATION_METRICS = ("path_length_ratio", "min_human_distance", "path_area")
+
+
+def analyze_episode_metrics(db: Session, *, study_id: int,
+                            settings: TestSettings | None = None) -> dict[str, Any]:
+    """The paired tests of :func:`study.statistics.compare_pairs` on each navigation metric of
+    the stored evaluation episodes, per layout: a participant's score is the mean over the
+    layout's scenarios (stated in ``aggregation``). Fréchet distances to the own demonstrations
+    are not included yet."""
+    import dataclasses
+
+    from server.services.evaluation import episode_rows
+    from study.statistics import bonferroni, compare_pairs, holm, software_versions
+
+    get_study(db, study_id)
+    settings = settings or TestSettings()
+    rows = pd.DataFrame(episode_rows(db, study_id=study_id))
+    out = []
+    if not rows.empty:
+        for layout, part in rows.groupby("layout", sort=True):
+            for metric in NAVIGATION_METRICS:
+                matrix = part.pivot_table(index="participant", columns="condition",
+                                          values=metric, aggfunc="mean")
+                tests = compare_pairs(matrix, settings=settings)
+                ps = [t["p"] for t in tests]  # family: the metric's 3 pairs in this layout
+                for t, pb, ph in zip(tests, bonferroni(ps), holm(ps), strict=True):
+                    out.append({"layout": layout, "metric": metric, **t, "family_size": len(ps),
+                                "p_bonferroni": pb, "p_holm": ph})
+    return {"study_id": study_id, "tests": out,
+            "aggregation": "per participant, layout and condition: the mean over its scenarios",
+            "family": "per layout and metric: its 3 pairs",
+            "settings": dataclasses.asdict(settings), "software": software_versions()}

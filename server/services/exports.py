@@ -132,7 +132,8 @@ def table(db: Session, *, study_id: int, name: str) -> pd.DataFrame:
 
 def table_note(name: str) -> str:
     """What a table's rows and columns are (the wide table's aggregation included)."""
-    return {"answers-long": "one row per answer; empty and not recorded yet: "
+    return {"answers-long": "one row per answer; recorded for answers given in the evaluation "
+                            "session, empty where not recorded yet (answers entered otherwise): "
                             + ", ".join(NOT_RECORDED),
             "answers-wide": WIDE_NOTE,
             "demonstrations": "one row per demonstration with its processing summary"}[name]

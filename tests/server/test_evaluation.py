@@ -185,6 +185,15 @@ def test_the_queue_task_stores_every_episode_with_provenance(server: Server, con
     assert len(csv.splitlines()) == 25
     assert server.client.get(f"{API}/studies/{study['id']}/evaluation-episodes",
                              headers=p.headers).status_code == 403
+    # the paired tests on the navigation metrics, per layout (one participant: n = 1 pairs)
+    a = server.client.get(f"{API}/studies/{study['id']}/evaluation-metrics/analysis",
+                          headers=server.exp).json()
+    assert len(a["tests"]) == 2 * 3 * 3  # layouts x metrics x pairs
+    assert {(t["layout"], t["metric"]) for t in a["tests"]} == {
+        (lay, m) for lay in ("corridor", "room")
+        for m in ("path_length_ratio", "min_human_distance", "path_area")}
+    assert all(t["family_size"] == 3 and t["n_incomplete"] == 0 for t in a["tests"])
+    assert a["settings"]["zero_method"] == "wilcox" and "scipy" in a["software"]
 
 
 def test_real_robot_questionnaire_entered_by_the_experimenter(server: Server) -> None:
