@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+from pathlib import Path
 from typing import Annotated
 
 import typer
@@ -29,6 +30,52 @@ def db_upgrade() -> None:
     url = get_settings().db_url
     upgrade(url)
     print(f"database at head: {url}")
+
+
+@db_app.command("backup")
+def db_backup(
+    path: Annotated[Path, typer.Argument(help="the backup file to write")],
+    json: Annotated[bool, JSON_OPT] = False,
+) -> None:
+    """Copy the database while it is in use (SQLite backup API; pg_dump for PostgreSQL)."""
+    from server.errors import AppError
+    from server.services.backup import backup
+    from server.settings import get_settings
+
+    try:
+        r = backup(get_settings(), path)
+    except AppError as err:
+        raise CLIError(err.message) from None
+    if json:
+        emit(r)
+        return
+    print(f"backup of the database ({r['kind']}, {r['bytes']} bytes) written to {r['backup']}")
+
+
+@db_app.command("restore")
+def db_restore(
+    path: Annotated[Path, typer.Argument(help="a file `navstudy db backup` wrote")],
+    yes: Annotated[bool, typer.Option(
+        "--yes", help="replace the database (stop the server and workers first)")] = False,
+    json: Annotated[bool, JSON_OPT] = False,
+) -> None:
+    """Replace the database with a backup; withdrawals recorded since are applied again."""
+    from server.errors import AppError
+    from server.services.backup import restore
+    from server.settings import get_settings
+
+    settings = get_settings()
+    if not yes:
+        raise CLIError(f"restore replaces the database at {settings.db_url}; stop the server "
+                       "and the workers, then run again with --yes")
+    try:
+        r = restore(settings, path)
+    except AppError as err:
+        raise CLIError(err.message) from None
+    if json:
+        emit(r)
+        return
+    print(f"restored {r['restored']}; withdrawals applied again: {r['withdrawals_reapplied']}")
 
 
 @experimenter_app.command("create")
