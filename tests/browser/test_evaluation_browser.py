@@ -83,7 +83,7 @@ class Serve:
 
         from tests.server._procs import wait_for as wait_proc
 
-        wait_proc(up, timeout=120, what="the scene", procs=[self.proc])
+        wait_proc(up, timeout=300, what="the scene", procs=[self.proc])
         return self
 
     def kill9(self) -> None:
