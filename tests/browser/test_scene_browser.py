@@ -234,9 +234,11 @@ def test_questionnaire_answers_reach_the_survey_export(env: Env, context) -> Non
         "comfortable_interaction": 4, "intuitive_drawing": 5, "liked_environments": 2}
     assert {r["questionnaire"] for r in rows} == {"demo_interface"}
     assert s.state == "done" and rows[0]["session_id"] is not None
-    # A reload after the end shows the thank-you screen again, nothing else.
+    # A reload after the end shows only a message: until the experimenter opens the
+    # evaluation session, that its next appointment is pending (the evaluation's routing).
     page.reload()
-    label(page, "Your demonstrations and answers are saved", timeout=30_000)
+    label(page, "Your next appointment is pending", timeout=30_000)
+    assert page.get_by_role("button", name="Submit answers").count() == 0
 
 
 def test_unknown_token_sees_only_a_message_and_code_fallback_works(env: Env, context) -> None:
