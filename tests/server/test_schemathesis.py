@@ -54,7 +54,7 @@ def live(tmp_path_factory):
     client.close()
 
 
-def _run(base: str, *extra: str) -> str:
+def _run(base: str, cwd: Path, *extra: str) -> str:
     if not ST.exists():
         pytest.fail(f"schemathesis is a dev dependency: {ST} is missing (pip install -e .[dev])")
     r = subprocess.run([str(ST), "run", f"{base}/openapi.json", "--seed", str(SEED),
@@ -62,7 +62,8 @@ def _run(base: str, *extra: str) -> str:
                         "--request-timeout", "30",  # a loaded machine processes strokes slowly
                         "--phases", "examples,coverage,fuzzing,stateful",
                         "--output-truncate", "true", *extra],
-                       capture_output=True, text=True, timeout=110)
+                       capture_output=True, text=True, timeout=110,
+                       cwd=cwd)  # st keeps its cache in .schemathesis/ of its directory
     out = r.stdout + r.stderr
     assert r.returncode == 0, out[-8000:]
     counts = re.search(r"(\d+) generated, (\d+) passed", out)
@@ -73,9 +74,9 @@ def _run(base: str, *extra: str) -> str:
     return out
 
 
-def test_schemathesis_with_an_experimenter_token(live):
+def test_schemathesis_with_an_experimenter_token(live, tmp_path):
     base, token = live
-    out = _run(base, "--checks", CHECKS, "-H", f"Authorization: Bearer {token}",
+    out = _run(base, tmp_path, "--checks", CHECKS, "-H", f"Authorization: Bearer {token}",
                "--exclude-path", f"{API}/auth/logout")
     # the token worked throughout: only a fuzzed login and the admin-only revoke were refused
     block = out.partition("Authentication failed:")[2].partition("💡")[0]
@@ -83,5 +84,5 @@ def test_schemathesis_with_an_experimenter_token(live):
     assert refused <= {f"POST {API}/auth/login", f"POST {API}/auth/revoke"}, block
 
 
-def test_schemathesis_without_a_token(live):
-    _run(live[0], "--checks", CHECKS)
+def test_schemathesis_without_a_token(live, tmp_path):
+    _run(live[0], tmp_path, "--checks", CHECKS)
