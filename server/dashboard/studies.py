@@ -125,7 +125,7 @@ async def create_study(request: Request, viewer: UserDep, db: SessionDep) -> Res
     try:
         dps = values["demos_per_scenario"].strip()  # a form sends text; the API wants an int
         body = StudyCreate(name=values["name"], description=values["description"],
-                           demos_per_scenario=int(dps) if dps.lstrip("-").isdigit() else dps,
+                           demos_per_scenario=int(dps) if dps.lstrip("-").isdigit() else (dps or 3),
                            training_preset=values["training_preset"] or "paper")
     except ValidationError as err:
         errors = _validation_errors(err)

@@ -194,10 +194,12 @@ def test_training_progress_advances_without_a_reload_then_cancel(page, stack, tr
                    return b && Number(b.value) >= {first + 2}; }}""", timeout=120_000)
     assert page.evaluate("window.__same_document") is True
     assert "ETA" in page.locator(f"#job-{job}").inner_text()
+    page.locator("#train-h").scroll_into_view_if_needed()
     shot(page, "dashboard_06_training_progress")
     page.get_by_role("button", name=f"Cancel job {job}").click()
     page.locator(f"#job-{job}", has_text="cancelled").wait_for(timeout=120_000)
     assert page.evaluate("window.__same_document") is True
+    page.locator("#train-h").scroll_into_view_if_needed()
     shot(page, "dashboard_07_training_cancelled")
     assert stack.api.get(f"/training-jobs/{job}", headers=stack.exp).json()["status"] == \
         "cancelled"
@@ -260,8 +262,10 @@ def test_results_page_of_a_simulated_study(page, simulated) -> None:
     table = page.locator("#table-ii")
     table.wait_for()
     assert "Ours-SC" in table.inner_text()
-    page.wait_for_function("""() => [...document.querySelectorAll('figure img')]
-        .slice(0, 2).every(i => i.complete && i.naturalWidth > 100)""", timeout=60_000)
+    # the figures are drawn on request (Table II recomputes the tests): slow on a busy machine
+    page.wait_for_function("""() => ['likert-evaluation', 'table-ii'].every(n => {
+        const i = document.querySelector(`img[alt="figure ${n}"]`);
+        return i && i.complete && i.naturalWidth > 100; })""", timeout=240_000)
     shot(page, "dashboard_10_results")
     page.get_by_label("Zero method").select_option("pratt")
     page.get_by_label("Family").select_option("all")
