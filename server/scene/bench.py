@@ -13,6 +13,8 @@ Three figures, each from a fresh in-process scene server at real replay speed (t
 
 from __future__ import annotations
 
+import contextlib
+import sys
 import tempfile
 import threading
 import time
@@ -105,7 +107,8 @@ def bench_scene(*, demos_per_scenario: int = 3) -> dict:
     with tempfile.TemporaryDirectory(prefix="navstudy-bench-scene-") as tmp:
         settings = Settings(data_dir=Path(tmp), database_url=None, redis_url=None)
         upgrade(settings.db_url)
-        scene = SceneServer(settings, port=0, time_scale=1.0).start()
+        with contextlib.redirect_stdout(sys.stderr):  # viser's banner: --json prints JSON only
+            scene = SceneServer(settings, port=0, time_scale=1.0).start()
         settings = settings.model_copy(update={"scene_url": scene.url})
         try:
             with session_scope(settings.db_url) as db:
