@@ -89,6 +89,7 @@ def page(browser, stack):
     ctx = browser.new_context(viewport=VIEW, base_url=stack.base, accept_downloads=True)
     ctx.grant_permissions(["clipboard-read", "clipboard-write"], origin=stack.base)
     pg = ctx.new_page()
+    pg.set_default_timeout(120_000)  # a withdrawal or figure on a loaded 2-core machine
     yield pg
     ctx.close()
 
@@ -298,7 +299,8 @@ def test_every_export_downloads_and_parses(page, simulated) -> None:
                 assert len(rows) == len(room_strokes())
         elif name == "study.json":
             data = json.loads(body)
-            assert data["study_id"] == simulated or data.get("study", {}).get("id") == simulated
+            assert data["study"]["id"] == simulated
+            assert len(data["tables"]["demonstrations"]["rows"]) == len(room_strokes())
         else:
             with zipfile.ZipFile(io.BytesIO(body)) as z:
                 assert z.testzip() is None and any(n.endswith(".hdf5") or "data" in n
