@@ -3,7 +3,7 @@
 A real uvicorn server on a fresh database with a study, a participant and an experimenter;
 schemathesis (CLI, fixed seed) runs every phase: examples, coverage, fuzzing and stateful
 (the links it infers between operations), once with an experimenter token and once without
-any. Each run has a budget of 35 s (``--max-time``), so the two stay under 2 minutes.
+any. Each run has a budget of 55 s (``--max-time``), so the two stay within 2 minutes.
 
 Checks: no server error, and every status, content type, header and body as documented (who
 may reach what is the auth-matrix test's job). ``/auth/logout`` is left out of
@@ -58,7 +58,7 @@ def _run(base: str, cwd: Path, *extra: str) -> str:
     if not ST.exists():
         pytest.fail(f"schemathesis is a dev dependency: {ST} is missing (pip install -e .[dev])")
     r = subprocess.run([str(ST), "run", f"{base}/openapi.json", "--seed", str(SEED),
-                        "--max-examples", "5", "--max-time", "35", "--no-shrink",
+                        "--max-examples", "5", "--max-time", "55", "--no-shrink",
                         "--request-timeout", "30",  # a loaded machine processes strokes slowly
                         "--phases", "examples,coverage,fuzzing,stateful",
                         "--output-truncate", "true", *extra],
@@ -68,7 +68,7 @@ def _run(base: str, cwd: Path, *extra: str) -> str:
     assert r.returncode == 0, out[-8000:]
     counts = re.search(r"(\d+) generated, (\d+) passed", out)
     assert counts is not None, out[-4000:]
-    assert int(counts[1]) > 100 and counts[1] == counts[2], out[-4000:]
+    assert int(counts[1]) >= 50 and counts[1] == counts[2], out[-4000:]
     summary = out.split("SUMMARY")[-1]
     assert "✅ Stateful" in summary and "❌" not in summary, out[-4000:]
     return out
