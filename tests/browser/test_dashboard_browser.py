@@ -229,7 +229,8 @@ def test_withdraw_needs_the_code_and_says_what_was_deleted(page, stack, trained)
     statement = page.locator("#withdrawn")
     statement.wait_for()
     text = statement.inner_text()
-    assert f"{len(room_strokes())} demonstration rows" in text and "training job" in text
+    assert f"{len(room_strokes())} demonstration rows" in text  # every stroke, the file's too
+    assert "invite token" in text and "withdrawal record" in text
     shot(page, "dashboard_09_withdrawn")
     r = stack.api.get(f"/participants/{trained['id']}", headers=stack.exp)
     assert r.status_code == 404
