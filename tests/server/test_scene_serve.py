@@ -46,7 +46,8 @@ def test_busy_scene_port_fails_clearly(tmp_path: Path) -> None:
         busy.listen()
         scene_port = busy.getsockname()[1]
         r = subprocess.run([sys.executable, "-m", "server.cli", "serve", "--port",
-                            str(free_port()), "--scene-port", str(scene_port), "--workers", "0"],
+                            str(free_port()), "--scene-port", str(scene_port), "--workers", "0",
+                            "--create-db"],  # past the missing-database check, to the port
                            cwd=REPO, env=env_for(tmp_path), capture_output=True, text=True,
                            timeout=120)
     assert r.returncode == 1, r.stdout + r.stderr
