@@ -44,8 +44,10 @@ $(STAMP): pyproject.toml
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
 
+# Two pytest workers (pytest-xdist), whole files per worker so that a module's servers start once:
+# much of the suite waits on servers, browsers and subprocesses, so two share the 2 cores well.
 test: lint chromium services
-	$(PY) -m pytest
+	$(PY) -m pytest -n 2 --dist loadfile
 
 # The platform on SQLite in ./var: API + dashboard on 127.0.0.1:8000, one embedded worker, and a
 # ready sample study (its experimenter login and invite links are printed). --create-db: the

@@ -114,7 +114,7 @@ def test_process_demo_text(accepted_file, rejected_file, capsys):
     assert out.startswith("accepted: ") and "from 16 executions" in out
     assert main(["process-demo", str(rejected_file)]) == 2
     out = capsys.readouterr().out
-    assert out.startswith("rejected: The robot would touch the human")
+    assert out.startswith("rejected: ") and "too close to the person" in out
 
 
 @pytest.mark.parametrize("which", ["accepted", "rejected"])

@@ -51,4 +51,6 @@ def test_sample_study_has_both_personas_with_demos_and_a_private_login(tmp_path)
         headers = {"Authorization": f"Bearer {new}"}
         assert client.get(f"/api/v1/participants/{pid}", headers=headers).status_code == 200
     with session_scope(settings.db_url) as db:
-        assert db.scalar(select(func.count()).select_from(Study)) == 1
+        # run twice, still one sample study (beside it, the fresh participant's try-out study)
+        assert db.scalar(select(func.count()).select_from(Study).where(
+            Study.name == SAMPLE_STUDY)) == 1

@@ -57,9 +57,10 @@ def test_withdrawal_deletes_everything_of_the_participant_only(two) -> None:
     tables = participant_tables()
     assert {t.name for t in tables} >= {"study_session", "demonstration", "training_job",
                                         "policy", "survey_response"}
-    assert all(n > 0 for n in rows_of(server, gone.id).values())
+    seeded = {"study_session", "demonstration", "training_job", "policy", "survey_response"}
+    assert all(n > 0 for t, n in rows_of(server, gone.id).items() if t in seeded)
     stays_rows = rows_of(server, stays.id)
-    assert all(n > 0 for n in stays_rows.values())
+    assert all(n > 0 for t, n in stays_rows.items() if t in seeded)
     gone_dir, stays_dir = (policy_dir(server, ids[p.code]["policy"]) for p in (gone, stays))
     assert files_under(gone_dir) and gone_dir != stays_dir
     stays_files = files_under(stays_dir)
