@@ -5,10 +5,11 @@ switch: each figure renders itself, so server threads can draw).
   paper's survey figure (and for questionnaires without conditions, one bar per item);
 - :func:`table_ii_figure` — Table II (z and adjusted p with stars) as an image, with its
   settings underneath;
-- :func:`demographics_figure` — counts of each demographics field of the sample.
+- :func:`demographics_figure` — counts of each demographics field of the sample;
+- :func:`metrics_figure` — the paper's Fig. 4 e-g as box plots with every participant's point:
+  the evaluation episodes' trajectory metrics per layout and condition.
 
-:func:`save_figure` writes one figure as PNG and SVG. The trajectory box plots of Fig. 4 e-g
-need the evaluation episodes' metrics, which the platform does not record yet.
+:func:`save_figure` writes one figure as PNG and SVG.
 """
 
 from __future__ import annotations
@@ -137,6 +138,54 @@ def demographics_figure(records: Iterable[Mapping[str, Any]], *,
         ax.tick_params(axis="x", labelrotation=30, labelsize=8)
         ax.set_ylabel("participants")
     fig.suptitle(f"Sample: {len(rows)} participants", fontsize=11)
+    return fig
+
+
+# the trajectory metrics of Fig. 4 e-g, with their axis labels
+TRAJECTORY_METRICS = {"path_length_ratio": "relative path length",
+                      "min_human_distance": "min. human distance (m)",
+                      "path_area": "path area (m²)"}
+
+
+def metrics_figure(episodes: pd.DataFrame, *, title: str | None = None) -> Figure:
+    """Box plots with individual points: one panel per layout (row) and metric (column), one
+    box per condition. A point is one participant's mean over the layout's scenarios, the
+    value the paired tests use (``server``'s episode-metrics analysis).
+
+    ``episodes`` has one row per evaluation episode with ``participant``, ``condition``,
+    ``layout`` and the metric columns.
+
+    Raises:
+        ValueError: no episodes, or a metric column missing.
+    """
+    if episodes.empty:
+        raise ValueError("no evaluation episodes to draw")
+    missing = sorted(set(TRAJECTORY_METRICS) - set(episodes.columns))
+    if missing:
+        raise ValueError(f"evaluation episodes lack the metric column(s) {', '.join(missing)}")
+    layouts = sorted(pd.unique(episodes["layout"]))
+    conditions = [c for c in CONDITIONS if c in set(episodes["condition"])]
+    means = (episodes.groupby(["layout", "condition", "participant"], sort=False)
+             [list(TRAJECTORY_METRICS)].mean().reset_index())
+    fig = Figure(figsize=(3.2 * len(TRAJECTORY_METRICS), 2.8 * len(layouts)),
+                 layout="constrained")
+    axes = fig.subplots(len(layouts), len(TRAJECTORY_METRICS), squeeze=False)
+    rng = np.random.default_rng(0)  # the points' horizontal jitter only
+    for r, layout in enumerate(layouts):
+        part = means[means["layout"] == layout]
+        for c, (metric, label) in enumerate(TRAJECTORY_METRICS.items()):
+            ax = axes[r, c]
+            data = [part.loc[part["condition"] == cond, metric].to_numpy(float)
+                    for cond in conditions]
+            ax.boxplot(data, widths=0.5, showfliers=False)
+            for k, values in enumerate(data, start=1):
+                ax.scatter(k + rng.uniform(-0.12, 0.12, len(values)), values, s=14,
+                           alpha=0.75, color="#1f77b4", zorder=3)
+            ax.set_xticks(range(1, len(conditions) + 1),
+                          [LABELS.get(cond, cond) for cond in conditions])
+            ax.set_ylabel(label)
+            ax.set_title(f"{layout}: {label}", fontsize=9)
+    fig.suptitle(title or "Trajectory metrics of the evaluation episodes (per participant)")
     return fig
 
 

@@ -78,8 +78,17 @@ def print_analysis(data: dict[str, Any]) -> None:
         print(f"  {line}")
 
 
-def _plots(directory: str, long, data: dict[str, Any], demographics: list[dict]) -> list[Path]:
-    from study.figures import demographics_figure, likert_figure, save_figure, table_ii_figure
+def _plots(directory: str, long, data: dict[str, Any], demographics: list[dict],
+           episodes: list[dict]) -> list[Path]:
+    import pandas as pd
+
+    from study.figures import (
+        demographics_figure,
+        likert_figure,
+        metrics_figure,
+        save_figure,
+        table_ii_figure,
+    )
 
     paths = save_figure(likert_figure(long, questionnaire=data["questionnaire"]), directory,
                         f"likert_{data['questionnaire']}")
@@ -90,6 +99,9 @@ def _plots(directory: str, long, data: dict[str, Any], demographics: list[dict])
         paths += save_figure(likert_figure(long, questionnaire=q), directory, f"likert_{q}")
     if demographics:
         paths += save_figure(demographics_figure(demographics), directory, "demographics")
+    if episodes:
+        paths += save_figure(metrics_figure(pd.DataFrame(episodes)), directory,
+                             "trajectory_metrics")
     return paths
 
 
@@ -125,6 +137,7 @@ def analyze(
     except ValueError as err:
         raise CLIError(str(err)) from None
     demographics: list[dict] = []
+    episodes: list[dict] = []
     if answers is not None:
         long = _read_answers(answers)
         source = {"answers": str(Path(answers).resolve())}
@@ -135,6 +148,10 @@ def analyze(
         long = _with_db(lambda db: (get_study(db, study),
                                     exports.long_table(db, study_id=study))[1])
         demographics = _with_db(exports.demographics_rows, study_id=study)
+        if plot:
+            from server.services.evaluation import episode_rows
+
+            episodes = _with_db(episode_rows, study_id=study)
         source = {"study_id": study}
     try:
         data = analyze_answers(long, questionnaire=questionnaire, settings=settings,
@@ -144,7 +161,7 @@ def analyze(
         raise CLIError(f"{where}: {err}") from None
     data = {"source": source, **data}
     if plot:
-        written = _plots(plot, long, data, demographics)
+        written = _plots(plot, long, data, demographics, episodes)
         note(f"figures: {', '.join(str(p) for p in written)}")
     if json:
         emit(data)

@@ -24,7 +24,8 @@ from study.tables import to_csv
 
 router = APIRouter(include_in_schema=False)
 EXPORTS = {"answers-long.csv": "text/csv", "answers-wide.csv": "text/csv",
-           "demonstrations.csv": "text/csv", "study.json": "application/json",
+           "demonstrations.csv": "text/csv", "evaluation-episodes.csv": "text/csv",
+           "study.json": "application/json",
            "minari.zip": "application/zip"}
 
 

@@ -44,7 +44,7 @@ def analyze_study(db: Session, *, study_id: int, questionnaire: str = "evaluatio
 
 
 FIGURES = ("likert-evaluation", "likert-real_robot", "likert-demo_interface", "table-ii",
-           "demographics")
+           "demographics", "trajectory-metrics")
 
 
 def figure(db: Session, *, study_id: int, name: str, fmt: str = "png",
@@ -56,7 +56,13 @@ def figure(db: Session, *, study_id: int, name: str, fmt: str = "png",
     """
     import io
 
-    from study.figures import FORMATS, demographics_figure, likert_figure, table_ii_figure
+    from study.figures import (
+        FORMATS,
+        demographics_figure,
+        likert_figure,
+        metrics_figure,
+        table_ii_figure,
+    )
 
     if name not in FIGURES:
         raise Invalid(f"figure: one of {', '.join(FIGURES)}, got {name!r}")
@@ -68,6 +74,10 @@ def figure(db: Session, *, study_id: int, name: str, fmt: str = "png",
             fig = table_ii_figure(analyze_study(db, study_id=study_id, settings=settings))
         elif name == "demographics":
             fig = demographics_figure(demographics_rows(db, study_id=study_id))
+        elif name == "trajectory-metrics":
+            from server.services.evaluation import episode_rows
+
+            fig = metrics_figure(pd.DataFrame(episode_rows(db, study_id=study_id)))
         else:
             fig = likert_figure(long_table(db, study_id=study_id),
                                 questionnaire=name.removeprefix("likert-"))

@@ -41,7 +41,7 @@ DEMO_COLUMNS = ("participant", "demonstration_id", "layout", "scenario", "kept",
                 "processing_version", "n_transitions", "length_m", "duration_s",
                 "mean_speed_mps", "min_human_distance_m", "max_deviation_m", "n_executions",
                 "time")
-Table = Literal["answers-long", "answers-wide", "demonstrations"]
+Table = Literal["answers-long", "answers-wide", "demonstrations", "evaluation-episodes"]
 TABLES: tuple[str, ...] = get_args(Table)
 # Minari reads MINARI_DATASETS_PATH from the environment on every call; one export at a time
 # may point it at its own folder.
@@ -127,6 +127,12 @@ def table(db: Session, *, study_id: int, name: str) -> pd.DataFrame:
         return wide_table(db, study_id=study_id)
     if name == "demonstrations":
         return pd.DataFrame(demonstration_rows(db, study_id=study_id), columns=list(DEMO_COLUMNS))
+    if name == "evaluation-episodes":
+        from server.services.evaluation import EPISODE_COLUMNS, episode_rows
+
+        get_study(db, study_id)
+        rows = episode_rows(db, study_id=study_id)
+        return pd.DataFrame(rows) if rows else pd.DataFrame(columns=list(EPISODE_COLUMNS))
     raise Invalid(f"table: one of {', '.join(TABLES)}, got {name!r}")
 
 
@@ -136,7 +142,10 @@ def table_note(name: str) -> str:
                             "session, empty where not recorded yet (answers entered otherwise): "
                             + ", ".join(NOT_RECORDED),
             "answers-wide": WIDE_NOTE,
-            "demonstrations": "one row per demonstration with its processing summary"}[name]
+            "demonstrations": "one row per demonstration with its processing summary",
+            "evaluation-episodes": "one row per stored evaluation episode: the condition "
+                                   "(unblinded), the label shown, its position in the order, the "
+                                   "controller's provenance and every trajectory metric"}[name]
 
 
 def export_json(db: Session, *, study_id: int) -> dict[str, Any]:

@@ -283,7 +283,7 @@ def test_every_export_downloads_and_parses(page, simulated) -> None:
     links = page.locator("a[download]")
     names = [links.nth(i).inner_text() for i in range(links.count())]
     assert names == ["answers-long.csv", "answers-wide.csv", "demonstrations.csv",
-                     "study.json", "minari.zip"]
+                     "evaluation-episodes.csv", "study.json", "minari.zip"]
     for name in names:
         with page.expect_download() as info:
             page.get_by_role("link", name=name).click()
@@ -292,6 +292,9 @@ def test_every_export_downloads_and_parses(page, simulated) -> None:
             text = body.decode("utf-8")
             lines = [ln for ln in text.splitlines() if not ln.startswith("#")]
             rows = list(csv.DictReader(io.StringIO("\n".join(lines))))
+            if name == "evaluation-episodes.csv":  # a simulated study has answers, no episodes
+                assert rows == [] and lines[0].startswith("participant,condition,label_shown")
+                continue
             assert rows, f"{name} has no rows"
             if name == "answers-long.csv":
                 assert {r["participant"] for r in rows} == {

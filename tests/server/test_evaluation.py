@@ -185,6 +185,15 @@ def test_the_queue_task_stores_every_episode_with_provenance(server: Server, con
     assert len(csv.splitlines()) == 25
     assert server.client.get(f"{API}/studies/{study['id']}/evaluation-episodes",
                              headers=p.headers).status_code == 403
+    # the same rows in the study's exports, and the Fig. 4 e-g box plots drawn from them
+    table = server.client.get(f"{API}/studies/{study['id']}/exports/evaluation-episodes",
+                              headers=server.exp)
+    assert table.status_code == 200, table.text
+    assert len([ln for ln in table.text.splitlines() if not ln.startswith("#")]) == 25
+    fig = server.client.get(f"{API}/studies/{study['id']}/analysis/figures/trajectory-metrics",
+                            params={"format": "svg"}, headers=server.exp)
+    assert fig.status_code == 200 and fig.text.lstrip().startswith("<?xml")
+    assert "min. human distance" in fig.text and "path area" in fig.text
     # the paired tests on the navigation metrics, per layout (one participant: n = 1 pairs)
     a = server.client.get(f"{API}/studies/{study['id']}/evaluation-metrics/analysis",
                           headers=server.exp).json()

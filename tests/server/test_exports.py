@@ -153,7 +153,8 @@ def test_the_cli_exports_csv_json_and_minari(study, tmp_path: Path, monkeypatch,
         sid = str(study["id"])
         main(["export", "--study", sid, "--format", "csv", "--out", str(tmp_path / "csv")])
         assert sorted(p.name for p in (tmp_path / "csv").iterdir()) == [
-            "answers-long.csv", "answers-wide.csv", "demonstrations.csv"]
+            "answers-long.csv", "answers-wide.csv", "demonstrations.csv",
+            "evaluation-episodes.csv"]
         main(["export", "--study", sid, "--format", "json", "--out", str(tmp_path / "s.json")])
         doc = json.loads((tmp_path / "s.json").read_text())
         assert set(doc["tables"]) == set(exports.TABLES)

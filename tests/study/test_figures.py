@@ -92,3 +92,27 @@ def test_figures_never_load_pyplot() -> None:
             "simulate_study; f.likert_figure(pd.DataFrame(simulate_study(3))); "
             "assert 'matplotlib.pyplot' not in sys.modules")
     subprocess.run([sys.executable, "-c", code], check=True, timeout=60)
+
+
+def test_trajectory_box_plots_have_one_point_per_participant() -> None:
+    from study.figures import TRAJECTORY_METRICS, metrics_figure
+
+    rng = np.random.default_rng(1)
+    rows = [{"participant": f"P{p:02d}", "condition": cond, "layout": layout, "scenario": s,
+             "path_length_ratio": 1.0 + rng.random(), "min_human_distance": rng.random(),
+             "path_area": rng.random()}
+            for p in range(5) for cond in ("own_policy", "social_cost", "dwa")
+            for layout in ("corridor", "room") for s in range(4)]
+    fig = metrics_figure(pd.DataFrame(rows))
+    axes = fig.get_axes()
+    assert len(axes) == 2 * len(TRAJECTORY_METRICS)
+    for ax in axes:
+        points = [c for c in ax.collections if len(c.get_offsets())]
+        assert [len(c.get_offsets()) for c in points] == [5, 5, 5]  # a mean per participant
+        assert [t.get_text() for t in ax.get_xticklabels()] == ["Ours", "DWA", "SC"]
+    # a point is the participant's mean over the layout's four scenarios
+    first = pd.DataFrame(rows).query("layout == 'corridor' and condition == 'own_policy'")
+    expected = sorted(first.groupby("participant")["path_length_ratio"].mean())
+    assert sorted(axes[0].collections[0].get_offsets()[:, 1]) == pytest.approx(expected)
+    with pytest.raises(ValueError, match="no evaluation episodes"):
+        metrics_figure(pd.DataFrame())
