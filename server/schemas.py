@@ -122,6 +122,8 @@ class DemoPublic(_Out):
     kept: bool
     summary: dict[str, Any]
     processing_version: int
+    layout_hash: str | None = Field(default=None, description="content hash of the layout "
+                                    "file it was processed in (None: stored before 0010)")
     n_transitions: int
     created_at: datetime
 
@@ -227,6 +229,8 @@ class PolicyPublic(_Out):
         "with (a subset of config)")
     config: dict[str, Any]
     demo_set_hash: str
+    layout_hash: str | None = Field(default=None, description="content hash of the layout it "
+                                    "was trained in (None: trained before 0010)")
     seed: int
     code_version: str
     fidelity: dict[str, Any] | None

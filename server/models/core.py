@@ -195,6 +195,9 @@ class Demonstration(Base):
     summary: Mapped[dict[str, Any]] = mapped_column()  # the processing summary
     kept: Mapped[bool] = mapped_column(default=True)
     processing_version: Mapped[int] = mapped_column(Integer)
+    # the content hash of the layout file it was processed in (sim.layout.Layout.content_hash);
+    # None for rows stored before hashes were recorded (migration 0010)
+    layout_hash: Mapped[str | None] = mapped_column(String(64), default=None)
     n_transitions: Mapped[int] = mapped_column(Integer)
     transitions: Mapped[bytes] = mapped_column(LargeBinary)  # .npz of the Transitions arrays
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
@@ -248,6 +251,8 @@ class Policy(Base):
     directory: Mapped[str] = mapped_column(String(500))  # relative to the data dir
     config: Mapped[dict[str, Any]] = mapped_column()
     demo_set_hash: Mapped[str] = mapped_column(String(64))
+    # the content hash of the layout it was trained in (None: trained before migration 0010)
+    layout_hash: Mapped[str | None] = mapped_column(String(64), default=None)
     seed: Mapped[int] = mapped_column(Integer)
     code_version: Mapped[str] = mapped_column(String(50))
     fidelity: Mapped[dict[str, Any] | None] = mapped_column(default=None)

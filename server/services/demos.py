@@ -33,6 +33,7 @@ from server.models import Demonstration, Participant
 from server.services.audit import audit
 from server.services.lookup import get_or_404
 from server.services.sessions import get_session
+from sim.layout import layout_hash
 
 
 class DemoRejectedError(Invalid):
@@ -179,6 +180,7 @@ def submit_demo(db: Session, *, participant: Participant, stroke: Stroke,
         participant_id=participant.id, session_id=session_id, layout=stroke.layout,
         scenario=stroke.scenario, view=stroke.view, stroke=stroke.model_dump(),
         summary=summary, kept=True, processing_version=version,
+        layout_hash=layout_hash(stroke.layout),
         n_transitions=n_transitions, transitions=blob)
     db.add(row)
     db.flush()
@@ -221,6 +223,15 @@ def demo_set(db: Session, *, participant: Participant, layout: str) -> DemoSet:
     if not rows:
         raise Invalid(f"layout: participant {participant.code} has no kept demonstrations in "
                       f"{layout!r}")
+    # Decision: a row without a hash (stored before hashes were recorded) is trained on as it
+    # is; one from another version of the layout file is refused, naming the demonstrations.
+    current = layout_hash(layout)
+    stale = [r.id for r in rows if r.layout_hash is not None and r.layout_hash != current]
+    if stale:
+        raise Invalid(f"layout: demonstration(s) {', '.join(map(str, stale))} of participant "
+                      f"{participant.code} were processed in another version of layout "
+                      f"{layout!r} (layout hash {current[:12]} now); discard them and record "
+                      f"them again, or restore that layout file")
     stored = [unpack_demo(r.transitions) for r in rows]
     parts = [d.transitions for d in stored]
     demo_idx = [np.full(d.transitions.size, i, np.int32) for i, d in enumerate(stored)]

@@ -41,6 +41,7 @@ from server.services.training import (
     worker_id,
 )
 from server.settings import Settings
+from sim.layout import layout_hash
 from trainer.rundir import RunFile
 
 log = logging.getLogger("navstudy.worker")
@@ -143,6 +144,7 @@ class Member:
             policy = Policy(participant_id=self.owner, job_id=job.id, layout=job.layout,
                             directory=str(self.out_dir.relative_to(self.settings.data_dir)),
                             config=self.config.to_dict(), demo_set_hash=demo_set_hash(self.demos),
+                            layout_hash=layout_hash(job.layout),
                             seed=self.config.seed, code_version=code_version(),
                             fidelity=fidelity)
             db.add(policy)

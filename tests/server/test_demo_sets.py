@@ -75,3 +75,28 @@ def test_a_row_stored_before_the_paths_falls_back_to_reprocessing(submitted) -> 
     for e, d in zip(ds.executed(), processed, strict=True):  # processed again, same result
         np.testing.assert_allclose(e.path, d.path)
         np.testing.assert_allclose(e.goal, d.goal)
+
+
+# -- the layout's content hash (issue 12: a changed layout file is never mixed with the old) ----
+def test_demonstrations_record_their_layout_hash_and_training_refuses_another(submitted) -> None:
+    from sim.layout import layout_hash
+
+    server, p, ids, _ = submitted
+    api = "/api/v1"
+    listed = server.client.get(f"{api}/participants/{p.id}/demonstrations",
+                               headers=server.exp).json()
+    assert {d["layout_hash"] for d in listed} == {layout_hash("room")}
+    assert len(set_of(server, p.id).strokes) == 2
+    # one of them processed in another version of the room file: the job is refused at once
+    with session_scope(server.settings.db_url) as db:
+        db.get(Demonstration, ids[1]).layout_hash = "0" * 64
+        db.commit()
+    r = server.client.post(f"{api}/participants/{p.id}/training-jobs", json={"layout": "room"},
+                           headers=server.exp)
+    assert r.status_code == 422, r.text
+    assert f"demonstration(s) {ids[1]} " in r.text and "another version of layout" in r.text
+    # a row from before hashes were recorded is trained on as it is
+    with session_scope(server.settings.db_url) as db:
+        db.get(Demonstration, ids[1]).layout_hash = None
+        db.commit()
+    assert len(set_of(server, p.id).strokes) == 2

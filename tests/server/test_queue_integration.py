@@ -35,6 +35,7 @@ from _procs import (
 
 from server.services.training import job_dir
 from server.settings import Settings
+from sim.layout import get_layout
 
 PASSWORD = "correct horse battery"
 METRIC_KEYS = {"epoch", "epochs", "env_steps", "updates", "eval_return", "success_rate",
@@ -161,6 +162,7 @@ def test_demonstrations_to_downloaded_policy(stack: Stack, strokes) -> None:
     assert policy["layout"] == "room"
     assert policy["config"]["epochs"] == 3 and policy["config"]["hidden"] == [32, 32, 32]
     assert len(policy["demo_set_hash"]) == 64
+    assert policy["layout_hash"] == get_layout("room").content_hash  # the layout it learned in
     assert policy["fidelity"], "the policy has no fidelity summary"
     assert {"onnx", "torchscript", "config", "metrics", "plot"} <= set(policy["files"])
     out_dir = job_dir(Settings(data_dir=stack.data_dir), job["id"])
