@@ -139,8 +139,8 @@ def export_episodes(study_id: int, db: SessionDep, _: CurrentExperimenter,
 
 @router.get("/studies/{study_id}/evaluation-metrics/analysis")
 def analyze_metrics(study_id: int, db: SessionDep, _: CurrentExperimenter) -> dict:
-    """Paired tests between the conditions on each navigation metric of the episodes, per
-    layout (relative path length, minimum human distance, path area), with their settings."""
+    """Paired tests between the conditions on each episode metric, per layout, with settings."""
+    # the metrics: relative path length, minimum human distance, path area
     from server.services.analysis import analyze_episode_metrics
 
     return analyze_episode_metrics(db, study_id=study_id)

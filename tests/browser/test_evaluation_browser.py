@@ -143,10 +143,22 @@ def test_a_whole_blinded_evaluation_session_with_reload_and_kill(prepared, brows
 
         def watch_episode(at: int) -> None:
             nxt = page.get_by_role("button", name="Next")
-            wait_for(nxt.is_enabled, 60, what=f"the end of episode step {at}")
-            texts.append(page.inner_text("body"))
-            nxt.click()
-            wait_for(lambda: cursor(settings, pid) == at + 1, 30, what=f"step {at} committed")
+            deadline = time.monotonic() + 90
+            while cursor(settings, pid) != at + 1:
+                # A click can land on the previous episode's button while the browser still
+                # shows it enabled (its disabling is on the way): the scene ignores that click
+                # (the step is not being watched), so wait for the new one and press again.
+                assert time.monotonic() < deadline, f"step {at} not committed within 90 s"
+                wait_for(nxt.is_enabled, 60, what=f"the end of episode step {at}")
+                if cursor(settings, pid) == at + 1:
+                    break  # the earlier click was committed meanwhile
+                texts.append(page.inner_text("body"))
+                nxt.click()
+                try:
+                    wait_for(lambda: cursor(settings, pid) == at + 1, 10,
+                             what=f"step {at} committed")
+                except AssertionError:
+                    continue
 
         def survey(at: int, scores: tuple[int, ...], done_text: str) -> None:
             submit = page.get_by_role("button", name="Submit answers")

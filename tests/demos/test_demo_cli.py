@@ -195,7 +195,7 @@ def test_demoset_command(persona_dir, rejected_file, tmp_path, capsys):
     assert main(["demoset", str(strokes), "--layout", "room", "--out", str(out_file),
                  "--participant", "P01"]) == 0
     out = capsys.readouterr().out
-    assert "skipped zz_rejected.json: The robot would touch the human" in out
+    assert "skipped zz_rejected.json: The robot would come too close to the person" in out
     assert "corridor.json" not in out
     assert f"wrote {out_file}: {n_persona} demonstrations" in out
     ds = load_demoset(out_file)
