@@ -11,6 +11,7 @@ from sqlalchemy.orm import Session
 from server.errors import Invalid
 from server.services.exports import demographics_rows, long_table
 from server.services.studies import get_study
+from study.conditions import Condition
 from study.statistics import Correction, SurveyAnalysis, TestSettings, analyze_survey, table_ii
 
 
@@ -89,35 +90,41 @@ def figure(db: Session, *, study_id: int, name: str, fmt: str = "png",
 
 
 # -- the navigation metrics of the evaluation episodes (issue 15: Fig. 4 e-g's tests) -----------
-NAVIGATION_METRICS = ("path_length_ratio", "min_human_distance", "path_area")
-
-
 def analyze_episode_metrics(db: Session, *, study_id: int,
                             settings: TestSettings | None = None) -> dict[str, Any]:
-    """The paired tests of :func:`study.statistics.compare_pairs` on each navigation metric of
-    the stored evaluation episodes, per layout: a participant's score is the mean over the
-    layout's scenarios (stated in ``aggregation``). Fréchet distances to the own demonstrations
-    are not included yet."""
+    """The paired tests of :func:`study.statistics.compare_pairs` on each navigation metric
+    (:mod:`server.services.episode_metrics`), per layout: the three condition pairs, and the
+    participant's demonstrations against Ours. A participant's score is the mean over the
+    layout's scenarios (and demonstrations), as ``aggregation`` says.
+
+    Decision: the family of the Bonferroni/Holm adjustment is one metric in one layout, its 4
+    tests (the 3 condition pairs and demos-Ours): the more conservative of the readings of the
+    paper, which reports the demos-Ours comparison beside the three approaches.
+    """
     import dataclasses
 
-    from server.services.evaluation import episode_rows
-    from study.statistics import bonferroni, compare_pairs, holm, software_versions
+    from server.services.episode_metrics import DEMOS, METRICS, metric_rows
+    from study.statistics import PAIRS, bonferroni, compare_pairs, holm, software_versions
 
     get_study(db, study_id)
     settings = settings or TestSettings()
-    rows = pd.DataFrame(episode_rows(db, study_id=study_id))
+    rows = pd.DataFrame(metric_rows(db, study_id=study_id))
+    pairs = (*PAIRS, (DEMOS, Condition.OWN_POLICY.value))
     out = []
     if not rows.empty:
         for layout, part in rows.groupby("layout", sort=True):
-            for metric in NAVIGATION_METRICS:
+            for metric in METRICS:
                 matrix = part.pivot_table(index="participant", columns="condition",
                                           values=metric, aggfunc="mean")
-                tests = compare_pairs(matrix, settings=settings)
-                ps = [t["p"] for t in tests]  # family: the metric's 3 pairs in this layout
+                tests = compare_pairs(matrix, pairs=pairs, settings=settings)
+                ps = [t["p"] for t in tests]
                 for t, pb, ph in zip(tests, bonferroni(ps), holm(ps), strict=True):
                     out.append({"layout": layout, "metric": metric, **t, "family_size": len(ps),
                                 "p_bonferroni": pb, "p_holm": ph})
     return {"study_id": study_id, "tests": out,
-            "aggregation": "per participant, layout and condition: the mean over its scenarios",
-            "family": "per layout and metric: its 3 pairs",
+            "aggregation": "per participant, layout and condition: the mean over its scenarios "
+                           "(for demos: over its kept demonstrations)",
+            "family": f"per layout and metric: its {len(pairs)} pairs",
+            "frechet_to_demos": "mean discrete Fréchet distance to the participant's kept "
+                                "demonstrations of the scenario (a demonstration: to the others)",
             "settings": dataclasses.asdict(settings), "software": software_versions()}

@@ -12,14 +12,24 @@ from __future__ import annotations
 import hashlib
 import random
 
+import numpy as np
 import pytest
+from sqlalchemy import select
 
-from server.models import SessionKind, StudySession, SurveyResponse
+from demos.personas import persona_strokes
+from server.db import session_scope
+from server.models import Demonstration, SessionKind, StudySession, SurveyResponse
+from server.models.evaluation import EvaluationEpisode
 from server.services.exports import layout_hash
 from server.worker import get_huey
 from study.conditions import LABELS, carryover_counts, position_counts
 from tests.fixtures.evaluation_policies import install
 from tests.server.conftest import API, Participant, Server
+
+
+def room_scenario_0_strokes():
+    """Two of the front-curve persona's accepted strokes of room scenario 0."""
+    return persona_strokes("front-curve", "room", scenarios=[0])[:2]
 
 
 def prepare(srv: Server, p: Participant, status: int = 202, **body) -> dict:
@@ -111,7 +121,6 @@ def test_before_policies_exist_everything_says_so(server: Server) -> None:
     r = server.client.post(f"{API}/participants/{p.id}/evaluation", json={}, headers=p.headers)
     assert r.status_code == 403
     # naming the fast policies explicitly approves them
-    from server.db import session_scope
     from server.models import Policy
 
     with session_scope(server.settings.db_url) as db:
@@ -131,6 +140,8 @@ def test_the_queue_task_stores_every_episode_with_provenance(server: Server, con
     p = server.participant(study["id"])
     policy_ids = install(server.settings, p.id, preset="paper")
     newest = install(server.settings, p.id, preset="paper")  # the default is the newest
+    # two kept demonstrations of room scenario 0, for the Fréchet distances
+    demo_ids = [server.demo(p, stroke)["id"] for stroke in room_scenario_0_strokes()]
     ev = prepare(server, p, playback_speed=20)
     assert ev["policy_ids"] == newest != policy_ids
     ev = wait_ready(server, p)
@@ -140,7 +151,6 @@ def test_the_queue_task_stores_every_episode_with_provenance(server: Server, con
     assert len(eps) == 24
     assert {(e["condition"], e["layout"], e["scenario"]) for e in eps} == {
         (c, lay, k) for c in ev["order"] for lay in ("corridor", "room") for k in range(4)}
-    from server.db import session_scope
     from server.models import Policy
 
     for e in eps:
@@ -194,15 +204,47 @@ def test_the_queue_task_stores_every_episode_with_provenance(server: Server, con
                             params={"format": "svg"}, headers=server.exp)
     assert fig.status_code == 200 and fig.text.lstrip().startswith("<?xml")
     assert "min. human distance" in fig.text and "path area" in fig.text
-    # the paired tests on the navigation metrics, per layout (one participant: n = 1 pairs)
+    # the paired tests on the navigation metrics, per layout (one participant: n = 1 pairs),
+    # with the Fréchet distance to the own demonstrations and the demos-Ours pair
     a = server.client.get(f"{API}/studies/{study['id']}/evaluation-metrics/analysis",
                           headers=server.exp).json()
-    assert len(a["tests"]) == 2 * 3 * 3  # layouts x metrics x pairs
+    metrics = ("path_length_ratio", "min_human_distance", "path_area", "frechet_to_demos")
+    assert len(a["tests"]) == 2 * 4 * 4  # layouts x metrics x (3 condition pairs + demos-Ours)
     assert {(t["layout"], t["metric"]) for t in a["tests"]} == {
-        (lay, m) for lay in ("corridor", "room")
-        for m in ("path_length_ratio", "min_human_distance", "path_area")}
-    assert all(t["family_size"] == 3 and t["n_incomplete"] == 0 for t in a["tests"])
+        (lay, m) for lay in ("corridor", "room") for m in metrics}
+    assert all(t["family_size"] == 4 for t in a["tests"])
+    incomplete = {(t["layout"], t["metric"], t["pair"]): t["n_incomplete"] for t in a["tests"]}
+    # the participant demonstrated in the room only (scenario 0): complete there, not in the
+    # corridor, where neither the demos nor any Fréchet distance exist
+    assert all(incomplete[("room", m, pair)] == 0 for m in metrics
+               for pair in ("Ours-SC", "Ours-DWA", "SC-DWA", "demos-Ours"))
+    assert all(incomplete[("corridor", m, pair)] == 0 for m in metrics[:3]
+               for pair in ("Ours-SC", "Ours-DWA", "SC-DWA"))
+    assert incomplete[("corridor", "path_area", "demos-Ours")] == 1
+    pairs = {(t["layout"], t["metric"], t["pair"]): t["n_pairs"] for t in a["tests"]}
+    assert pairs[("corridor", "frechet_to_demos", "Ours-SC")] == 0  # nothing to compare
+    assert pairs[("room", "frechet_to_demos", "demos-Ours")] == 1
     assert a["settings"]["zero_method"] == "wilcox" and "scipy" in a["software"]
+    # each Fréchet distance is the mean over the own demos of the scenario
+    from server.services.demos import unpack_demo
+    from server.services.episode_metrics import metric_rows
+    from sim.metrics import frechet_distance
+
+    with session_scope(server.settings.db_url) as db:
+        rows = metric_rows(db, study_id=study["id"])
+        paths = [unpack_demo(db.get(Demonstration, d).transitions).path for d in demo_ids]
+        episode = db.scalar(select(EvaluationEpisode).where(
+            EvaluationEpisode.condition == "own_policy", EvaluationEpisode.layout == "room",
+            EvaluationEpisode.scenario == 0))
+        trajectory = np.asarray(episode.trajectory)[:, 1:3]
+    ours = next(r for r in rows if (r["condition"], r["layout"], r["scenario"])
+                == ("own_policy", "room", 0))
+    assert ours["frechet_to_demos"] == pytest.approx(
+        np.mean([frechet_distance(trajectory, q[:, :2]) for q in paths]))
+    demo_rows = [r for r in rows if r["condition"] == "demos"]
+    assert len(demo_rows) == 2 and demo_rows[0]["frechet_to_demos"] == pytest.approx(
+        frechet_distance(paths[0][:, :2], paths[1][:, :2]))  # a demo: to the other one
+    assert all(r["frechet_to_demos"] is None for r in rows if r["layout"] == "corridor")
 
 
 def test_real_robot_questionnaire_entered_by_the_experimenter(server: Server) -> None:
@@ -219,7 +261,6 @@ def test_real_robot_questionnaire_entered_by_the_experimenter(server: Server) ->
     assert server.count(SurveyResponse, participant_id=p.id, questionnaire="real_robot",
                         condition="own_policy", session_id=r.json()["session_id"]) == 3
     assert server.count(StudySession, participant_id=p.id, kind=SessionKind.REAL_ROBOT) == 1
-    from server.db import session_scope
     from server.models import AuditEvent
 
     with session_scope(server.settings.db_url) as db:
@@ -232,7 +273,6 @@ def test_ratings_carry_condition_position_label_and_episodes(server: Server,
     """The scene's service calls: every step committed; a rating out of turn or with bad
     answers is refused and writes nothing; the answers reach the long export with their
     label, position and episodes rated."""
-    from server.db import session_scope
     from server.errors import Conflict, Invalid
     from server.models import Participant as Row
     from server.models.evaluation import EvaluationRating
