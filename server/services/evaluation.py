@@ -41,8 +41,8 @@ from server.models.evaluation import (
 )
 from server.services import sessions
 from server.services.audit import audit
-from server.services.exports import layout_hash
 from server.settings import Settings
+from sim.layout import layout_hash
 from study.conditions import LABELS, Condition, condition_order, parse_order_design
 from study.protocol import EVALUATION_LAYOUTS, EvaluationPlan, EvaluationStep
 from study.questionnaires import (

@@ -34,6 +34,7 @@ from server.models import Demonstration, Participant, StudySession, SurveyRespon
 from server.services.demos import unpack_transitions
 from server.services.studies import get_study
 from server.settings import Settings
+from sim.layout import layout_hash
 from study.descriptives import WIDE_NOTE, aggregate, item_polarity, wide_scores
 from study.tables import NOT_RECORDED, survey_long, to_csv, to_records
 
@@ -171,13 +172,6 @@ def write_csv_tables(db: Session, *, study_id: int, out: Path) -> list[Path]:
 
 
 # -- Minari -------------------------------------------------------------------------------------
-def layout_hash(layout: str) -> str:
-    """The layout's content hash (:attr:`sim.layout.Layout.content_hash`)."""
-    from sim.layout import layout_hash as _layout_hash
-
-    return _layout_hash(layout)
-
-
 def dataset_id(study_id: int, layout: str) -> str:
     """The Minari id of a study's kept demonstrations in one layout."""
     return f"navstudy/study{study_id}-{layout}-demonstrations-v0"

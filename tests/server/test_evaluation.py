@@ -20,8 +20,8 @@ from demos.personas import persona_strokes
 from server.db import session_scope
 from server.models import Demonstration, SessionKind, StudySession, SurveyResponse
 from server.models.evaluation import EvaluationEpisode
-from server.services.exports import layout_hash
 from server.worker import get_huey
+from sim.layout import layout_hash
 from study.conditions import LABELS, carryover_counts, position_counts
 from tests.fixtures.evaluation_policies import install
 from tests.server.conftest import API, Participant, Server
