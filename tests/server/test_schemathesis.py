@@ -13,6 +13,7 @@ tested in test_hardening_http.py).
 
 from __future__ import annotations
 
+import json
 import re
 import subprocess
 import sys
@@ -76,12 +77,23 @@ def _run(base: str, cwd: Path, *extra: str) -> str:
 
 def test_schemathesis_with_an_experimenter_token(live, tmp_path):
     base, token = live
-    out = _run(base, tmp_path, "--checks", CHECKS, "-H", f"Authorization: Bearer {token}",
-               "--exclude-path", f"{API}/auth/logout")
-    # the token worked throughout: only a fuzzed login and the admin-only revoke were refused
-    block = out.partition("Authentication failed:")[2].partition("💡")[0]
-    refused = {line.strip()[2:] for line in block.splitlines() if line.strip().startswith("- ")}
-    assert refused <= {f"POST {API}/auth/login", f"POST {API}/auth/revoke"}, block
+    har = tmp_path / "requests.har"
+    _run(base, tmp_path, "--checks", CHECKS, "-H", f"Authorization: Bearer {token}",
+         "--exclude-path", f"{API}/auth/logout", "--report", "har",
+         "--report-har-path", str(har))
+    # the token worked throughout: every request that carried it got past authentication,
+    # except a fuzzed login (whose password is wrong). Read from the requests themselves, not
+    # from schemathesis's "only 401/403" summary: its coverage phase also sends each operation
+    # once without the header, and on a loaded machine the time budget can end an operation's
+    # cases right after that one.
+    entries = json.loads(har.read_text())["log"]["entries"]
+    with_token = [e for e in entries
+                  if any(h["name"].lower() == "authorization" for h in e["request"]["headers"])]
+    assert len(with_token) >= 50
+    refused = sorted({e["request"]["url"] for e in with_token
+                      if e["response"]["status"] == 401
+                      and not e["request"]["url"].endswith(f"{API}/auth/login")})
+    assert refused == [], refused[:10]
 
 
 def test_schemathesis_without_a_token(live, tmp_path):
