@@ -430,13 +430,16 @@ def ratings(db: Session, ev: Evaluation) -> list[EvaluationRating]:
 
 # -- the real robot (the paper's third part: only the own policy, in the room) ---------------------
 def record_real_robot(db: Session, *, participant: Participant, answers: dict[str, int],
-                      actor: str) -> list[SurveyResponse]:
-    """A real-robot session with its questionnaire (about the own policy), in one commit."""
+                      actor: str, session_id: int | None = None) -> list[SurveyResponse]:
+    """A real-robot session with its questionnaire (about the own policy), in one commit;
+    ``session_id``: the participant's real-robot session recorded already (the dashboard's
+    "mark done") takes the answers instead of a new one."""
     try:
         validate_answers(REAL_ROBOT.id, answers, Condition.OWN_POLICY)
     except AnswerError as err:
         raise Invalid(str(err)) from None
-    s = sessions.start_session(db, participant=participant, kind="real_robot")
+    s = (sessions.get_session(db, session_id, participant=participant) if session_id is not None
+         else sessions.start_session(db, participant=participant, kind="real_robot"))
     rows = [SurveyResponse(participant_id=participant.id, session_id=s.id,
                            questionnaire=REAL_ROBOT.id, condition=Condition.OWN_POLICY,
                            item=item, score=score) for item, score in answers.items()]
