@@ -13,13 +13,13 @@ import sys
 import threading
 
 import uvicorn
-from sqlalchemy import inspect
 
 from server.app import create_app
-from server.db import get_engine, sqlite_file
 from server.migrate import upgrade
 from server.scene import ScenePortError, SceneServer
 from server.settings import get_settings
+from server.startup import MissingDatabase, require_database
+from server.worker import DATABASE_GONE
 
 
 def _die_with_parent() -> None:
@@ -47,6 +47,7 @@ class WorkerPool:
     def __init__(self, n: int, env: dict[str, str] | None = None, check_every: float = 2.0):
         self.n, self.env, self.check_every = n, {**os.environ, **(env or {})}, check_every
         self.procs: list[subprocess.Popen] = []
+        self._gone: list[subprocess.Popen] = []
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._supervise, name="workers", daemon=True)
 
@@ -63,6 +64,13 @@ class WorkerPool:
     def _supervise(self) -> None:
         while not self._stop.wait(self.check_every):
             for i, p in enumerate(self.procs):
+                if p.poll() == DATABASE_GONE:  # a new one would be refused: say so once
+                    if p not in self._gone:
+                        self._gone.append(p)
+                        print(f"navstudy serve: worker {p.pid} stopped because the database "
+                              "file was deleted or replaced; not restarting it",
+                              file=sys.stderr, flush=True)
+                    continue
                 if p.poll() is not None and not self._stop.is_set():  # poll() reaps it
                     print(f"navstudy serve: worker {p.pid} exited ({p.returncode}); "
                           "starting a new one", file=sys.stderr, flush=True)
@@ -78,30 +86,6 @@ class WorkerPool:
             except subprocess.TimeoutExpired:
                 p.kill()
                 p.wait()
-
-
-class MissingDatabase(RuntimeError):
-    """The database to serve is not there (or is not a navstudy database)."""
-
-
-def require_database(url: str, *, create: bool) -> None:
-    """Refuse a missing or replaced database unless ``create`` says to make a new one.
-
-    A data directory that vanished (deleted, unmounted, a wrong path) must not silently become
-    a new empty database: every acknowledged demonstration and answer would be gone without a
-    word. "Replaced" is a database file without navstudy's migration table (an empty or
-    foreign file in its place).
-    """
-    if create:
-        return
-    hint = "pass --create-db (or set NAVSTUDY_CREATE_DB=1) to create a new, empty one"
-    path = sqlite_file(url)
-    if path is not None and not os.path.exists(path):
-        raise MissingDatabase(f"no database at {path}: is the data directory the right one? "
-                              f"To start a new study database, {hint}")
-    if "alembic_version" not in inspect(get_engine(url)).get_table_names():
-        raise MissingDatabase(f"the database at {path or url} is not a navstudy database (no "
-                              f"migration history): it was replaced or never created; {hint}")
 
 
 def _lan_address() -> str:

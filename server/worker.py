@@ -135,14 +135,66 @@ def watch_dead_workers(settings: Settings, stop: threading.Event) -> None:
             log.warning("looking for jobs of dead workers failed", exc_info=True)
 
 
+# How often a worker compares its SQLite file with the one it opened (a stat: cheap).
+WATCH_DATABASE_EVERY_S = 1.0
+# The exit status of a worker whose database was deleted or replaced under it: `navstudy
+# serve` does not restart such a worker (the restart would be refused, over and over).
+DATABASE_GONE = 3
+
+
+class DatabaseGone(RuntimeError):
+    """The SQLite file this worker opened was deleted or replaced while it ran."""
+
+
+def watch_database(settings: Settings, stop: threading.Event,
+                   on_gone: Callable[[str], None]) -> None:
+    """Until ``stop``: every ``WATCH_DATABASE_EVERY_S`` check the database file's inode.
+
+    A worker that trains on while its data directory is gone writes nothing anyone will see
+    (its writes go into the deleted file, or are refused by the engine's watch), and an idle
+    one would pick the next job up from a queue whose rows no longer exist. So the first time
+    the file is missing or another one, ``on_gone(reason)`` is called once and the watch ends.
+    """
+    from server.db import file_watch
+
+    watch = file_watch(settings.db_url)
+    if watch is None:  # PostgreSQL, in-memory SQLite: no file to lose
+        return
+    while not stop.wait(WATCH_DATABASE_EVERY_S):
+        try:
+            watch.check()
+        except Exception as err:  # noqa: BLE001 (Unavailable: the reason is its message)
+            on_gone(getattr(err, "message", str(err)))
+            return
+
+
 def run_consumer(settings: Settings | None = None, workers: int = 1) -> None:
-    """Run a real huey consumer in this process until it is stopped (SIGINT/SIGTERM)."""
+    """Run a real huey consumer in this process until it is stopped (SIGINT/SIGTERM).
+
+    Raises :class:`DatabaseGone` when the consumer stopped because its SQLite database file was
+    deleted or replaced (logged as critical when it is noticed).
+    """
     from huey.consumer import Consumer
 
     settings = settings or get_settings()
-    recover(settings)
+    recover(settings)  # opens the database: its file's identity is recorded from here on
     threading.Thread(target=watch_dead_workers, args=(settings, threading.Event()),
                      daemon=True, name="watch-dead-workers").start()
     consumer = Consumer(get_huey(settings), workers=workers, worker_type="thread",
                         periodic=False, check_worker_health=True)
-    consumer.run()
+    gone: list[str] = []
+
+    def on_gone(reason: str) -> None:
+        log.critical("stopping this worker: %s", reason)
+        gone.append(reason)
+        consumer.stop()  # the main loop ends; a task still running dies with the process
+
+    stop_watch = threading.Event()
+    threading.Thread(target=watch_database, args=(settings, stop_watch, on_gone),
+                     daemon=True, name="watch-database").start()
+    try:
+        consumer.run()
+    finally:
+        stop_watch.set()
+    if gone:
+        raise DatabaseGone(gone[0])

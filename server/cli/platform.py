@@ -109,19 +109,32 @@ def experimenter_create(
 @app.command()
 def worker(
     threads: Annotated[int, typer.Option(min=1, help="torch threads")] = 1,
+    create_db: Annotated[bool, typer.Option(
+        "--create-db", help="create the database if it is missing (otherwise a missing or "
+                            "replaced database is refused, as by `navstudy serve`)")] = False,
 ) -> None:
     """Run a training-queue consumer."""
-    import torch
-
     from server.migrate import upgrade
     from server.settings import get_settings
-    from server.worker import run_consumer
+    from server.startup import MissingDatabase, require_database
+    from server.worker import DATABASE_GONE, DatabaseGone, run_consumer
 
     settings = get_settings()
+    try:
+        require_database(settings.db_url, create=create_db or settings.create_db)
+    except MissingDatabase as err:
+        print(f"navstudy worker: {err}", file=sys.stderr, flush=True)
+        raise typer.Exit(1) from None
+    import torch  # after the check: a refusal comes at once
+
     upgrade(settings.db_url)
     torch.set_num_threads(threads)  # one thread per worker process uses cores best
     print(f"navstudy worker: queue {settings.redis_url or settings.queue_path}", flush=True)
-    run_consumer(settings, workers=1)
+    try:
+        run_consumer(settings, workers=1)
+    except DatabaseGone as err:
+        print(f"navstudy worker: stopped: {err}", file=sys.stderr, flush=True)
+        raise typer.Exit(DATABASE_GONE) from None
 
 
 @app.command()
