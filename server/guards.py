@@ -2,9 +2,10 @@
 
 An ASGI middleware (below FastAPI's routing, so nothing is parsed yet):
 
-- **Body size per route.** A declared ``Content-Length`` above the route's limit is refused at
-  once (413); a body sent without one (chunked) is read up to the limit and refused as soon as
-  it passes it. Only then does the route get the (buffered) body.
+- **Body size per route**, the dashboard's form posts included. A declared
+  ``Content-Length`` above the route's limit is refused at once (413); a body sent without
+  one (chunked) is read up to the limit and refused as soon as it passes it. Only then does
+  the route get the (buffered) body.
 - **Authentication before the body.** A request with a body to any API route except login
   must carry a live token; otherwise it gets its 401 without one byte of the body being read.
   (An anonymous 50 MB body used to be read and parsed first: 11 s to its 401, with every other
@@ -105,10 +106,14 @@ class RequestGuard:
             await _reply(send, 400, "Content-Length is not a number")
             return
         has_body = chunked or (length or 0) > 0
-        if not (path.startswith(API) and has_body):
+        if not has_body:
             await self.app(scope, receive, send)
             return
-        if (method, path.rstrip("/")) not in PUBLIC_BODY_ROUTES:  # anonymous: 401 first
+        # (decision) a page's form (the dashboard's, outside /api/v1) is size-limited like an
+        # API body, before anything parses it; its sign-in and CSRF checks stay the page's
+        # own, and its refusal is plain text: a person reads it in the browser
+        api = path.startswith(API)
+        if api and (method, path.rstrip("/")) not in PUBLIC_BODY_ROUTES:  # anonymous: 401 first
             try:
                 refusal = await run_in_threadpool(self._token_refusal, _bearer(headers))
             except AppError as err:  # the database is gone: the same 503 as the routes give
@@ -119,7 +124,7 @@ class RequestGuard:
                 return
         limit = body_limit(method, path, self.settings)
         if length is not None and length > limit:
-            await _reply(send, 413, _too_large(length, limit))
+            await _reply(send, 413, _too_large(length, limit), text=not api)
             return
         body = bytearray()
         while True:
@@ -128,11 +133,12 @@ class RequestGuard:
                 return
             body += message.get("body", b"")
             if len(body) > limit:
-                await _reply(send, 413, _too_large(None, limit))
+                await _reply(send, 413, _too_large(None, limit), text=not api)
                 return
             if not message.get("more_body", False):
                 break
-        if method == "POST" and STROKE_ROUTE.match(path) and stroke_points_over_cap(body):
+        if api and method == "POST" and STROKE_ROUTE.match(path) \
+                and stroke_points_over_cap(body):
             await _reply(send, 422, f"points: a stroke has at most {MAX_POINTS} points. "
                                     "Draw it again in one go.")
             return
@@ -175,10 +181,14 @@ def _too_large(length: int | None, limit: int) -> str:
 
 
 async def _reply(send: Send, status: int, detail: str,
-                 headers: dict[str, str] | None = None) -> None:
-    """Answer without reading the body; the connection is closed after it."""
-    body = json.dumps({"detail": detail}).encode()
-    raw = [(b"content-type", b"application/json"), (b"content-length", str(len(body)).encode()),
+                 headers: dict[str, str] | None = None, *, text: bool = False) -> None:
+    """Answer without reading the body; the connection is closed after it.
+
+    ``{"detail": ...}`` as the API's errors are, or (``text``, for pages) the detail alone.
+    """
+    body = (detail + "\n").encode() if text else json.dumps({"detail": detail}).encode()
+    kind = b"text/plain; charset=utf-8" if text else b"application/json"
+    raw = [(b"content-type", kind), (b"content-length", str(len(body)).encode()),
            (b"connection", b"close")]
     raw += [(k.lower().encode(), v.encode()) for k, v in (headers or {}).items()]
     await send({"type": "http.response.start", "status": status, "headers": raw})
