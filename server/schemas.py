@@ -10,6 +10,7 @@ from typing import Annotated, Any
 from fastapi import Query
 from pydantic import (
     AliasChoices,
+    AliasPath,
     AllowInfNan,
     BaseModel,
     ConfigDict,
@@ -22,7 +23,8 @@ from pydantic import (
 
 from demos.stroke import Stroke
 from server.models import TRAINING_PRESET_DEFAULT, JobStatus, SessionKind
-from study.conditions import Condition, parse_condition
+from server.models.scene_order import SCENE_ORDER_DEFAULT
+from study.conditions import Condition, OrderDesign, parse_condition
 from study.protocol import (
     DEMOS_PER_SCENARIO_DEFAULT,
     DEMOS_PER_SCENARIO_MAX,
@@ -59,6 +61,10 @@ class StudyCreate(_In):
     training_preset: str = Field(
         default=TRAINING_PRESET_DEFAULT, min_length=1, max_length=20,
         description="trainer preset of the study's jobs that name none (paper, fast)")
+    scene_order: OrderDesign = Field(
+        default=SCENE_ORDER_DEFAULT, description="order of the demonstration session's "
+        "(layout, scenario) pairs: fixed (the layout files' order) or counterbalanced "
+        "(balanced Latin squares over enrolment order)")
 
 
 class StudyPublic(_Out):
@@ -67,6 +73,8 @@ class StudyPublic(_Out):
     description: str
     demos_per_scenario: int
     training_preset: str
+    scene_order: OrderDesign = Field(default=SCENE_ORDER_DEFAULT,  # no row: the default
+                                     validation_alias=AliasPath("scene_order_row", "design"))
     created_at: datetime
 
 

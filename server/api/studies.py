@@ -17,7 +17,8 @@ def create_study(body: StudyCreate, db: SessionDep, who: CurrentExperimenter):
     return membership.create_study(db, experimenter=who.experimenter, name=body.name,
                                    description=body.description,
                                    demos_per_scenario=body.demos_per_scenario,
-                                   training_preset=body.training_preset)
+                                   training_preset=body.training_preset,
+                                   scene_order=body.scene_order)
 
 
 @router.get("", response_model=list[StudyPublic])

@@ -14,9 +14,9 @@ from __future__ import annotations
 from datetime import datetime
 
 from sqlalchemy import JSON, ForeignKey, Integer, String
-from sqlalchemy.orm import Mapped, mapped_column
+from sqlalchemy.orm import Mapped, backref, mapped_column, relationship
 
-from server.models.core import Base, one_of, utcnow
+from server.models.core import Base, Study, one_of, utcnow
 from study.conditions import OrderDesign
 
 # (decision) fixed: the seed paper's protocol (layouts and pairs in the layout files' order),
@@ -32,6 +32,10 @@ class StudySceneOrder(Base):
     study_id: Mapped[int] = mapped_column(ForeignKey("study.id", ondelete="CASCADE"),
                                           unique=True)
     design: Mapped[str] = mapped_column(String(20), default=SCENE_ORDER_DEFAULT)
+    # ``study.scene_order_row`` (None: the default), read by the REST StudyPublic; declared
+    # from here, so the core models need not know the scene's tables
+    study: Mapped[Study] = relationship(backref=backref(
+        "scene_order_row", uselist=False, lazy="selectin", passive_deletes=True))
 
     __table_args__ = (one_of("design", OrderDesign, name="design"),)
 

@@ -3,7 +3,9 @@
 viser runs its own thread and event loop on its own port (it cannot be mounted into FastAPI).
 Each connecting client is identified by the invite token in its websocket path, or by the
 per-connection session key its page got once identified (:mod:`server.scene.keys`), or asked
-for its code; it gets its own :class:`~server.scene.session.DemoSession`. Nothing is put in the
+for its code; a withdrawn participant or an expired invite gets the "link no longer valid"
+screen; the others get their own :class:`~server.scene.session.DemoSession`, or the
+evaluation session at their second appointment. Nothing is put in the
 shared scene, so an unknown visitor sees nothing of a study. The page is viser's with a small
 override (:mod:`server.scene.client_page`): no developer panel, no token in the address bar.
 """
@@ -17,12 +19,14 @@ import viser
 
 from server.db import session_scope
 from server.models import Participant
+from server.models.core import utcnow
 from server.scene import evaluation as evaluation_scene
 from server.scene import screens
 from server.scene.client_page import viser_server
 from server.scene.identity import session_key_from_path, token_from_path, websocket_path
 from server.scene.keys import SessionKeys
 from server.scene.session import DemoSession
+from server.services import accounts, participants
 from server.settings import Settings
 
 log = logging.getLogger(__name__)
@@ -103,59 +107,72 @@ class SceneServer:
             return [s for s in self.sessions.values() if s.participant_id == participant_id]
 
     # -- clients -------------------------------------------------------------------------------
+    def live_participant(self, *, token: str | None = None, key: str | None = None
+                         ) -> int | None:
+        """The participant an invite ``token`` or a session ``key`` names, if they may still
+        take part: not withdrawn, and the invite within the study's lifetime
+        (:func:`server.services.accounts.invite_expires_at`; a session key does not outlive
+        it). None otherwise: the "link no longer valid" screen."""
+        pid = self.keys.participant(key) if key else None
+        if not token and pid is None:
+            return None
+        with session_scope(self.settings.db_url) as db:
+            p = (participants.participant_for_token(db, token) if token
+                 else db.get(Participant, pid))
+            if p is None or p.withdrawn_at is not None:
+                return None
+            if accounts.invite_expires_at(db, participant=p, settings=self.settings) < utcnow():
+                log.info("scene: the invite of participant %d has expired", p.id)
+                return None
+            return p.id
+
     def _connect(self, client: viser.ClientHandle) -> None:
         # A plain (thread-pool) callback: identification queries the database.
         assert self.server is not None
         path = websocket_path(self.server, client)
         token, key = token_from_path(path), session_key_from_path(path)
-        if self._second_appointment(client, token,
-                                    None if key is None else self.keys.participant(key)):
-            return
         session = DemoSession(client, self.settings.db_url, time_scale=self.time_scale,
                               keys=self.keys)
         with self._lock:
             self.sessions[client.client_id] = session
         try:
-            if token is not None:
-                session.identify(token)
-            elif key is not None:
-                self._resume(session, key)
-            else:
+            if token is None and key is None:
                 self._ask_code(session)
+            else:
+                self._start(session, self.live_participant(token=token, key=key))
         except Exception:
             log.exception("scene session of client %d failed to start", client.client_id)
             screens.message(client, "Something went wrong", "Please reload the page or "
                             "contact the experimenter.")
 
-    def _resume(self, session: DemoSession, key: str) -> None:
-        """A reload of an identified tab: its session key names the participant."""
-        pid = self.keys.participant(key)
-        participant = None
-        if pid is not None:
+    def _start(self, session: DemoSession, participant_id: int | None) -> None:
+        """The evaluation (or the pending screen) once at the second appointment, else the
+        demonstration session; an unknown, withdrawn or expired link: the invalid screen."""
+        if participant_id is None:
+            session.invalid()
+        elif not self._second_appointment(session.client, participant_id):
             with session_scope(self.settings.db_url) as db:
-                participant = db.get(Participant, pid)
-        if participant is None or participant.withdrawn_at is not None:
-            session.identify(None)  # the invalid-link screen
-            return
-        session.start_for(participant)
+                participant = db.get(Participant, participant_id)
+            if participant is None:
+                session.invalid()
+            else:
+                session.start_for(participant)
 
     def _ask_code(self, session: DemoSession, error: str | None = None) -> None:
         def entered(code: str) -> None:
             if not code:
                 self._ask_code(session, "Please enter your session code.")
                 return
-            if not self._second_appointment(session.client, code):
-                session.identify(code)
+            self._start(session, self.live_participant(token=code))
 
         screens.session_code(session.client, entered, error)
 
-    def _second_appointment(self, client: viser.ClientHandle, token: str | None,
-                            participant_id: int | None = None) -> bool:
+    def _second_appointment(self, client: viser.ClientHandle, participant_id: int) -> bool:
         """The evaluation session (once opened) or the "next appointment pending" screen
         (demonstrations done, evaluation not open) takes the client: True; else False."""
         try:
-            routed = evaluation_scene.route(client, self.settings.db_url, token,
-                                            participant_id=participant_id)
+            routed = evaluation_scene.route(client, self.settings.db_url, participant_id,
+                                            keys=self.keys)
         except Exception:
             log.exception("evaluation session of client %d failed to start", client.client_id)
             screens.message(client, "Something went wrong", "Please reload the page or "
@@ -163,7 +180,7 @@ class SceneServer:
             return True
         if routed is None:
             return False
-        with self._lock:
+        with self._lock:  # replaces the demonstration session made for this client
             self.sessions[client.client_id] = routed
         return True
 

@@ -2,7 +2,8 @@
 
 Never from per-client memory: a reload is a new viser client, and the kept demonstrations in
 the database are the only truth about what is done. What has to be done is the study's
-:class:`~study.protocol.DemonstrationPlan`.
+:class:`~study.protocol.DemonstrationPlan`, in the participant's pair order
+(:mod:`server.scene.order`), and the closing questionnaire if the study asks it.
 """
 
 from __future__ import annotations
@@ -12,24 +13,32 @@ from dataclasses import dataclass
 from sqlalchemy.orm import Session
 
 from server.models import Participant
-from server.services import demos, studies, surveys
+from server.scene.order import participant_order
+from server.services import demos, membership, studies, surveys
 from study.protocol import DemonstrationPlan, Step
 from study.questionnaires import DEMO_INTERFACE
 
 
 @dataclass(frozen=True)
 class DemoProgress:
-    """Kept demos per (layout, scenario) step of the plan, and whether the closing
-    questionnaire is answered."""
+    """Kept demos per (layout, scenario) step of the plan, in the participant's order, and
+    whether the closing questionnaire is answered (or not asked by the study)."""
 
     plan: DemonstrationPlan
     kept: dict[Step, int]
     questionnaire_done: bool
+    order: tuple[Step, ...] = ()  # the pairs in the order shown; empty: the plan's order
+    ask_questionnaire: bool = True  # the study chose the demo_interface questionnaire
+
+    @property
+    def steps(self) -> tuple[Step, ...]:
+        return self.order or self.plan.steps
 
     @property
     def current(self) -> Step | None:
         """The first step that still needs demonstrations, or None when all are done."""
-        return self.plan.current(self.kept)
+        n = self.plan.demos_per_scenario
+        return next((s for s in self.steps if self.kept.get(s, 0) < n), None)
 
     @property
     def demos_done(self) -> int:
@@ -49,23 +58,38 @@ class DemoProgress:
 
     def label(self) -> str:
         """``"corridor, pair 2 of 4, demo 1 of 3"`` for the current step (a participant reads
-        "pair": the person's position and orientation)."""
+        "pair": the person's position and orientation; its number is its place in the order
+        this participant is shown the layout's pairs)."""
         cur = self.current
         if cur is None:
             return "all demonstrations done"
-        layout, scenario = cur
+        layout, _ = cur
+        of_layout = [s for s in self.steps if s[0] == layout]
         demo = self.kept.get(cur, 0) + 1
-        return (f"{layout}, pair {scenario + 1} of {self.plan.scenarios_in(layout)}, "
+        return (f"{layout}, pair {of_layout.index(cur) + 1} of {len(of_layout)}, "
                 f"demo {demo} of {self.plan.demos_per_scenario}")
 
 
-def load_demo_progress(db: Session, participant: Participant) -> DemoProgress:
-    """Progress of ``participant`` from their kept demos and survey answers."""
+def asks(db: Session, study_id: int, questionnaire: str) -> bool:
+    """Whether the study asks ``questionnaire`` (the dashboard's choice; none stored: all)."""
+    chosen = membership.options(db, study_id=study_id).questionnaires
+    return chosen is None or questionnaire in chosen
+
+
+def load_demo_progress(db: Session, participant: Participant, *, record: bool = False
+                       ) -> DemoProgress:
+    """Progress of ``participant`` from their kept demos and survey answers; ``record``: also
+    record their pair order now if it is not yet (the scene is about to show a pair)."""
     study = studies.get_study(db, participant.study_id)
     kept: dict[Step, int] = {}
     for d in demos.list_demos(db, participant_id=participant.id, kept=True):
         kept[(d.layout, d.scenario)] = kept.get((d.layout, d.scenario), 0) + 1
-    answered = any(r["participant"] == participant.code
-                   and r["questionnaire"] == DEMO_INTERFACE.id
-                   for r in surveys.answers_of_study(db, study.id))
-    return DemoProgress(DemonstrationPlan(study.demos_per_scenario), kept, answered)
+    ask = asks(db, study.id, DEMO_INTERFACE.id)
+    answered = not ask or any(r["participant"] == participant.code
+                              and r["questionnaire"] == DEMO_INTERFACE.id
+                              for r in surveys.answers_of_study(db, study.id))
+    plan = DemonstrationPlan(study.demos_per_scenario)
+    order = participant_order(db, participant, record=record)
+    if set(order) != set(plan.steps):  # a layout file changed its pairs since: the plan's order
+        order = plan.steps
+    return DemoProgress(plan, kept, answered, order, ask)

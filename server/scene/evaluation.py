@@ -28,11 +28,11 @@ from server.errors import AppError
 from server.models import Participant
 from server.models.evaluation import Evaluation
 from server.scene import screens
+from server.scene.keys import SessionKeys, hand_key
 from server.scene.player import EpisodePlayer
 from server.scene.scene_math import camera_preset
 from server.scene.stage import Stage, build_stage
 from server.services import evaluation as service
-from server.services import participants
 from sim.layout import get_layout
 from sim.robot import DT
 from study.protocol import EvaluationStep
@@ -59,27 +59,23 @@ its own way. You watch one robot in every situation, then answer three questions
 Your progress is saved: after a reload you continue where you were."""
 
 
-def route(client: viser.ClientHandle, db_url: str, token: str | None, *,
-          participant_id: int | None = None):
-    """The session for a connecting client whose participant (by invite ``token``, or by
-    ``participant_id`` when a reload's session key named them) is at their second appointment:
-    an :class:`EvaluationSession` once the experimenter opened it, a :class:`PendingScreen`
-    once the demonstrations are done and it is not open; None otherwise (the demonstration
-    session takes the client)."""
+def route(client: viser.ClientHandle, db_url: str, participant_id: int, *,
+          keys: SessionKeys | None = None):
+    """The session for a connecting client whose participant (identified by the scene server:
+    live, invite not expired) is at their second appointment: an :class:`EvaluationSession`
+    once the experimenter opened it, a :class:`PendingScreen` once the demonstrations are done
+    and it is not open; None otherwise (the demonstration session takes the client)."""
     from server.scene.demo_progress import load_demo_progress
 
-    if not token and participant_id is None:
-        return None
     with session_scope(db_url) as db:
-        p = (participants.participant_for_token(db, token) if token
-             else db.get(Participant, participant_id))
+        p = db.get(Participant, participant_id)
         if p is None or p.withdrawn_at is not None or p.consent_at is None:
             return None
         ev = service.get_evaluation(db, p)
         if ev is not None and ev.opened_at is not None:
-            session = EvaluationSession(client, db_url, p.id)
+            session = EvaluationSession(client, db_url, p.id, keys=keys)
         elif load_demo_progress(db, p).finished:
-            session = PendingScreen(client, p.id)
+            session = PendingScreen(client, p.id, keys=keys)
         else:
             return None
     session.start()
@@ -89,11 +85,14 @@ def route(client: viser.ClientHandle, db_url: str, token: str | None, *,
 class PendingScreen:
     """The invite link between the two appointments: a message, nothing else."""
 
-    def __init__(self, client: viser.ClientHandle, participant_id: int) -> None:
+    def __init__(self, client: viser.ClientHandle, participant_id: int, *,
+                 keys: SessionKeys | None = None) -> None:
         self.client, self.participant_id, self.state = client, participant_id, "pending"
+        self.keys = keys
 
     def start(self) -> None:
         screens.message(self.client, "Next appointment pending", PENDING)
+        hand_key(self.client, self.keys, self.participant_id)
 
     def close(self) -> None:
         """Nothing runs."""
@@ -114,8 +113,10 @@ class Panel:
 class EvaluationSession:
     """Drives one client through the participant's evaluation session."""
 
-    def __init__(self, client: viser.ClientHandle, db_url: str, participant_id: int) -> None:
+    def __init__(self, client: viser.ClientHandle, db_url: str, participant_id: int, *,
+                 keys: SessionKeys | None = None) -> None:
         self.client, self.db_url, self.participant_id = client, db_url, participant_id
+        self.keys = keys
         self.state = "starting"
         self.cursor = 0  # the plan step on screen (the DB's cursor when it was shown)
         self.stage: Stage | None = None
@@ -146,7 +147,9 @@ class EvaluationSession:
         screens.panel_note(self.client, "**Robot navigation study: second part**")
         if finished:
             self._thanks()
+            hand_key(self.client, self.keys, self.participant_id)
             return
+        hand_key(self.client, self.keys, self.participant_id)
         self.state = "intro"
         modal = self.client.gui.add_modal("Watching the robots")
         with modal:

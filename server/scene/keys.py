@@ -13,6 +13,8 @@ import secrets
 import threading
 import time
 
+import viser
+
 KEY_TTL = 12 * 3600.0  # (decision) s; one sitting with breaks, never days
 
 
@@ -44,3 +46,13 @@ class SessionKeys:
         """Drop every key of a participant (withdrawn)."""
         with self._lock:
             self._keys = {k: v for k, v in self._keys.items() if v[0] != participant_id}
+
+
+def hand_key(client: viser.ClientHandle, keys: SessionKeys | None, participant_id: int) -> None:
+    """Give the page a per-connection session key instead of the invite token (the page's
+    script, ``client/navstudy.js``, keeps it for a reload of the tab and strips the token from
+    the address bar). Call it after any ``gui.reset()`` of the screen being built: the page
+    takes the key as soon as it appears."""
+    if keys is not None:
+        client.gui.add_html(f'<div id="navstudy-session" data-key='
+                            f'"{keys.issue(participant_id)}" hidden></div>')

@@ -92,10 +92,12 @@ def session_code(client: viser.ClientHandle, on_code: Callable[[str], None],
 
 
 def consent(client: viser.ClientHandle, on_agree: Callable[[], None],
-            on_decline: Callable[[], None]) -> GuiModalHandle:
+            on_decline: Callable[[], None], *, text: str = "") -> GuiModalHandle:
+    """The consent screen: the study's own ``text`` (set on the dashboard) when it has one,
+    else :data:`CONSENT_TEXT`; the buttons are the same either way."""
     modal = client.gui.add_modal("Consent")
     with modal:
-        client.gui.add_markdown(CONSENT_TEXT)
+        client.gui.add_markdown(text.strip() or CONSENT_TEXT)
         agree = client.gui.add_button("I agree", color="green")
         decline = client.gui.add_button("I do not agree", color="gray")
 
@@ -128,23 +130,31 @@ def instructions(client: viser.ClientHandle, on_start: Callable[[], None], *,
     return modal
 
 
+def likert_labels(anchors: tuple[str, ...]) -> list[str]:
+    """The button labels of one Likert item: the score and its anchor word."""
+    return [f"{v} {a}" for v, a in zip(LIKERT, anchors, strict=True)]
+
+
 def questionnaire(client: viser.ClientHandle, q: Questionnaire,
                   on_submit: Callable[[dict[str, int]], str | None]) -> GuiModalHandle:
-    """Likert items as button groups 1-5; ``on_submit`` returns an error text or None."""
+    """Likert items as button groups 1-5 with their anchor words; ``on_submit`` returns an
+    error text or None."""
     modal = client.gui.add_modal(q.title)
     answers: dict[str, int] = {}
     with modal:
-        anchors = ", ".join(f"{i} = {a}" for i, a in zip(LIKERT, q.items[0].anchors,
-                                                          strict=True))
-        client.gui.add_markdown(f"How much do you agree? ({anchors})")
+        client.gui.add_markdown("How much do you agree? Each button says what it means.")
         shown: dict[str, viser.GuiMarkdownHandle] = {}
         for n, item in enumerate(q.items, start=1):
             client.gui.add_markdown(f"**{n}. {item.text}**")
-            group = client.gui.add_button_group(f"Q{n}", [str(v) for v in LIKERT])
+            # the anchor words on the buttons ("1 strongly disagree" ... "5 strongly agree"):
+            # a number alone makes the participant guess which end is which
+            options = likert_labels(item.anchors)
+            group = client.gui.add_button_group(f"Q{n}", options)
             shown[item.id] = client.gui.add_markdown("*not answered yet*")
 
-            def pick(event: viser.GuiEvent, item_id: str = item.id) -> None:
-                score = int(event.target.value)
+            def pick(event: viser.GuiEvent, item_id: str = item.id,
+                     options: list[str] = options) -> None:
+                score = LIKERT[options.index(event.target.value)]
                 answers[item_id] = score
                 anchor = q.item(item_id).anchors[score - 1]
                 shown[item_id].content = f"Your answer: **{score}** ({anchor})"

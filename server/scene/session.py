@@ -22,7 +22,7 @@ from server.models import Participant
 from server.scene import screens, views
 from server.scene.demo_progress import DemoProgress, load_demo_progress
 from server.scene.drawing import Drawing
-from server.scene.keys import SessionKeys
+from server.scene.keys import SessionKeys, hand_key
 from server.scene.panel import (
     REPLAY_SPEED_LABELS,
     DrawingPanel,
@@ -33,7 +33,7 @@ from server.scene.panel import (
 from server.scene.player import EpisodePlayer
 from server.scene.scene_math import DEFAULT_SPEED, VIEWS
 from server.scene.stage import Stage, build_stage, mark_problems
-from server.services import demos, participants, sessions, surveys
+from server.services import demos, membership, participants, sessions, surveys
 from sim.layout import get_layout
 from sim.robot import DT
 from study.questionnaires import DEMO_INTERFACE
@@ -79,32 +79,22 @@ class DemoSession:
         self._closed = threading.Event()
 
     # -- identification, consent, withdrawal ---------------------------------------------------
-    def identify(self, token: str | None) -> None:
-        """Start for the participant of ``token``; unknown or withdrawn: a message, nothing else."""
-        participant = None
-        if token:
-            with session_scope(self.db_url) as db:
-                participant = participants.participant_for_token(db, token)
-        if participant is None or participant.withdrawn_at is not None:
-            self._invalid()
-            return
-        self.start_for(participant)
-
     def start_for(self, participant: Participant) -> None:
-        """Start for an identified participant (from the invite token or a session key)."""
+        """Start for an identified participant (the scene server checked the link is live)."""
         self.participant_id = participant.id
         threading.Thread(target=self._watch, name="scene-watch", daemon=True).start()
         screens.panel_note(self.client, "**Robot navigation study**")
-        if self.keys is not None:  # the page keeps this key for a reload, not the invite token
-            self.client.gui.add_html(f'<div id="navstudy-session" data-key='
-                                     f'"{self.keys.issue(participant.id)}" hidden></div>')
+        hand_key(self.client, self.keys, participant.id)  # a reload needs no invite token
         if participant.consent_at is None:
             self.state = "consent"
-            screens.consent(self.client, self._agreed, self._declined)
+            with session_scope(self.db_url) as db:  # the study's own text, when it has one
+                text = membership.options(db, study_id=participant.study_id).consent_text
+            screens.consent(self.client, self._agreed, self._declined, text=text)
         else:
             self._after_consent(show_instructions=True)
 
-    def _invalid(self) -> None:
+    def invalid(self) -> None:
+        """The "link no longer valid" screen, nothing else."""
         self.state = "invalid"
         screens.message(self.client, "Link no longer valid", INVALID_LINK)
 
@@ -142,7 +132,7 @@ class DemoSession:
             self.session_id = None  # its rows are gone with the participant
             if self.keys is not None:
                 self.keys.forget(self.participant_id)
-            self._invalid()
+            self.invalid()
 
     def _participant(self, db) -> Participant:  # NotFound once withdrawn
         return participants.get_participant(db, self.participant_id)
@@ -161,9 +151,9 @@ class DemoSession:
         screens.message(self.client, "No consent", "You did not agree to take part, so nothing "
                         "was recorded. You can close this page.")
 
-    def _progress(self) -> DemoProgress:
+    def _progress(self, *, record: bool = False) -> DemoProgress:
         with session_scope(self.db_url) as db:
-            return load_demo_progress(db, self._participant(db))
+            return load_demo_progress(db, self._participant(db), record=record)
 
     def _after_consent(self, *, show_instructions: bool) -> None:
         progress = self._progress()
@@ -175,7 +165,7 @@ class DemoSession:
             self.session_id = sessions.start_session(db, participant=self._participant(db),
                                                      kind="demonstration").id
         if progress.current is None:
-            self._questionnaire()
+            self._questionnaire(progress)
         elif show_instructions:
             self.state = "instructions"
             screens.instructions(self.client, self._next_pair)
@@ -184,16 +174,17 @@ class DemoSession:
 
     # -- pairs and drawing --------------------------------------------------------------------
     def _next_pair(self) -> None:
-        """Show the first pair that still needs demos (from the DB), or the questionnaire."""
+        """Show the first pair that still needs demos (from the DB, in the participant's
+        recorded order), or the questionnaire."""
         try:
-            progress = self._progress()
+            progress = self._progress(record=True)
         except NotFound:
             self._withdrawn()
             return
         with self._lock:
             if progress.current is None:
                 self._teardown_stage()
-                self._questionnaire()
+                self._questionnaire(progress)
                 return
             layout_name, scenario_id = progress.current
             layout = get_layout(layout_name)
@@ -430,20 +421,25 @@ class DemoSession:
         self.stroke, self.demo = None, None
 
     # -- questionnaire and end ----------------------------------------------------------------
-    def _questionnaire(self) -> None:
+    def _questionnaire(self, progress: DemoProgress) -> None:
+        if not progress.ask_questionnaire:  # the study did not choose it: the session is over
+            self._submit_answers(None)
+            return
         self.state = "questionnaire"
         self.panel = None
         self.client.gui.reset()
         screens.panel_note(self.client, "**Almost done:** three short questions.")
         screens.questionnaire(self.client, DEMO_INTERFACE, self._submit_answers)
 
-    def _submit_answers(self, answers: dict[str, int]) -> str | None:
+    def _submit_answers(self, answers: dict[str, int] | None) -> str | None:
+        """Store the answers (None: none asked) and end the sitting."""
         try:
             with session_scope(self.db_url) as db:
                 participant = self._participant(db)
-                surveys.submit_answers(db, participant=participant,
-                                       questionnaire=DEMO_INTERFACE.id, answers=answers,
-                                       session_id=self.session_id)
+                if answers is not None:
+                    surveys.submit_answers(db, participant=participant,
+                                           questionnaire=DEMO_INTERFACE.id, answers=answers,
+                                           session_id=self.session_id)
                 if self.session_id is not None:
                     sessions.end_session(db, participant=participant, session_id=self.session_id)
         except NotFound:
