@@ -6,9 +6,10 @@ Three figures, each from a fresh in-process scene server at real replay speed (t
   drawing screen takes drags, with "I agree" and "Start" clicked the moment they show (reading
   time is the participant's, not the platform's);
 - Keep -> "Saved": the click until the notification shows (the stroke processed and committed);
-- a hurried participant: every pair of the study's plan (8) x 3 kept demos, drawn along the
-  front-curve persona's strokes at a hand's pace of about 1 m/s; the first replay of a pair
-  watched at 4x to its end, the others skipped after 2 s; compared with the consent's promise.
+- a hurried participant: every pair of the study's plan (8) x 3 kept demos, drawn at a hand's
+  pace of about 1 m/s along a path that swerves around the person (:func:`hurried_strokes`,
+  found before the clock starts); the first replay of a pair watched at 4x to its end, the
+  others skipped after 2 s; compared with the consent's promise.
 """
 
 from __future__ import annotations
@@ -25,12 +26,14 @@ import numpy as np
 import viser
 import viser.transforms as tf
 
-from demos.personas import persona_strokes
+from demos.processing import DemoRejected, process_stroke
+from demos.stroke import Stroke
 from server.db import session_scope
 from server.migrate import upgrade
 from server.services import participants, studies
 from server.services.participants import invite_url
 from server.settings import Settings
+from sim.layout import get_layout
 
 CHROMIUM = "/usr/bin/chromium"
 FLAGS = ["--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader", "--disable-quic",
@@ -39,6 +42,7 @@ FLAGS = ["--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader", "--disa
 VIEWPORT = {"width": 1280, "height": 800}
 PROMISE_S = 20 * 60  # the consent text: "about 20-30 minutes"
 HAND_SPEED = 1.0  # m/s of the pointer on the floor while drawing
+MAX_TRIES = 5  # strokes drawn for one demo before the bench gives up (all rejected)
 
 
 def _wait(pred, timeout: float = 60.0, what: str = "") -> None:
@@ -98,12 +102,66 @@ def _draw(page, session, points: np.ndarray) -> float:
     return time.monotonic() - t0
 
 
+def _swerve(start: np.ndarray, goal: np.ndarray, human: np.ndarray, side: float, amp: float,
+            width: float, speed: float) -> np.ndarray:
+    """Points every 5 cm from ``start`` to ``goal``, bulging ``amp`` m sideways (``side``
+    +1 left, -1 right of the start-goal line) over ``width`` m around the person."""
+    u = (goal - start) / np.linalg.norm(goal - start)
+    n = np.array([-u[1], u[0]])
+    length = float(np.linalg.norm(goal - start))
+    t = np.linspace(0.0, length, max(20, int(length / 0.05)))
+    at = float((human - start) @ u)
+    x = np.clip(1.0 - np.abs(t - at) / width, 0.0, 1.0)
+    bump = x * x * (3 - 2 * x)  # smoothstep: no kink at the ends of the swerve
+    xy = start + np.outer(t, u) + np.outer(side * amp * bump, n)
+    return np.column_stack([xy, np.full(len(t), speed)])
+
+
+def hurried_strokes(layout_names: tuple[str, ...] = ("corridor", "room"), *, per_pair: int = 3
+                    ) -> dict[tuple[str, int], list[np.ndarray]]:
+    """For every pair, ``per_pair`` accepted paths (with the scene's end-at-the-cone rule):
+    smooth swerves around the person on the side with more room, the widest first. Found by
+    processing candidates (pure), so a change of a layout's pairs needs no stored strokes."""
+    out: dict[tuple[str, int], list[np.ndarray]] = {}
+    for name in layout_names:
+        layout = get_layout(name)
+        for sc in layout.scenarios:
+            start, goal = np.array(sc.robot_start[:2]), np.array(sc.goal)
+            human = np.array(sc.human[:2])
+            u = (goal - start) / np.linalg.norm(goal - start)
+            lateral = float(np.cross(u, human - start))
+            sides = (-np.sign(lateral),) if abs(lateral) > 0.2 else (1.0, -1.0)
+            found: list[np.ndarray] = []
+            for side in sides:
+                for amp in (0.75, 0.85, 0.65, 0.95, 0.55, 1.1, 1.3, 0.45):
+                    for width in (2.0, 1.6, 2.5):
+                        pts = _swerve(start, goal, human, float(side), amp, width, 0.22)
+                        try:
+                            process_stroke(Stroke(layout=name, scenario=sc.id,
+                                                  points=pts.tolist(), view="top"),
+                                           require_goal=True)
+                        except DemoRejected:
+                            continue
+                        found.append(pts)
+                        if len(found) == per_pair:
+                            break
+                    if len(found) == per_pair:
+                        break
+                if len(found) == per_pair:
+                    break
+            if not found:
+                raise RuntimeError(f"bench scene: no accepted swerve for {name} pair {sc.id}")
+            out[(name, sc.id)] = found
+    return out
+
+
 def bench_scene(*, demos_per_scenario: int = 3) -> dict:
     """Run the three measurements; returns their figures (seconds)."""
     from playwright.sync_api import sync_playwright
 
     from server.scene import SceneServer
 
+    strokes = hurried_strokes(per_pair=demos_per_scenario)  # before any clock starts
     with tempfile.TemporaryDirectory(prefix="navstudy-bench-scene-") as tmp:
         settings = Settings(data_dir=Path(tmp), database_url=None, redis_url=None)
         upgrade(settings.db_url)
@@ -122,14 +180,15 @@ def bench_scene(*, demos_per_scenario: int = 3) -> dict:
                                              args=FLAGS)
                 try:
                     page = browser.new_context(viewport=VIEWPORT).new_page()
-                    return _session(page, scene, pid, url, demos_per_scenario)
+                    return _session(page, scene, pid, url, demos_per_scenario, strokes)
                 finally:
                     browser.close()
         finally:
             scene.stop()
 
 
-def _session(page, scene, pid: int, url: str, per_pair: int) -> dict:
+def _session(page, scene, pid: int, url: str, per_pair: int,
+             strokes: dict[tuple[str, int], list[np.ndarray]]) -> dict:
     t0 = time.monotonic()
     page.goto(url)
     page.get_by_role("button", name="I agree").wait_for(timeout=120_000)
@@ -142,20 +201,18 @@ def _session(page, scene, pid: int, url: str, per_pair: int) -> dict:
     (session,) = scene.session_of(pid)
     camera = _Camera()
     camera.watch(session.client)
-    strokes: dict[tuple[str, int], list] = {}
-    for layout in ("corridor", "room"):
-        for st in persona_strokes("front-curve", layout):
-            strokes.setdefault((st.layout, st.scenario), []).append(st)
     keep_saved, drawing, watching, rejected, replay_total = [], 0.0, 0.0, 0, 0.0
     done, tries = 0, {}
     while session.state == "drawing":
         pair = session.pair
         k = tries[pair] = tries.get(pair, -1) + 1  # a rejected stroke: the next one
+        if k >= per_pair + MAX_TRIES:
+            raise RuntimeError(f"bench scene: {pair} rejected {rejected} strokes; giving up")
         page.get_by_role("button", name="Top-down").click()
         _wait(lambda: session.view == "top" and camera.at(session.camera_pose),
               what="the top-down camera")
         stroke = strokes[pair][k % len(strokes[pair])]
-        drawing += _draw(page, session, np.array(stroke.points))
+        drawing += _draw(page, session, stroke)
         page.get_by_role("button", name="Watch replay").click()
         _wait(lambda: session.state in ("replay", "rejected"), what="the replay")
         if session.state == "rejected":
