@@ -13,13 +13,14 @@ from fastapi import FastAPI, Request
 from fastapi.responses import HTMLResponse, RedirectResponse, Response
 from fastapi.staticfiles import StaticFiles
 
-from server.dashboard import participant, results, studies
+from server.dashboard import evaluation, participant, realrobot, results, studies
 from server.dashboard.auth import LoginRequired, login_redirect
 from server.dashboard.render import render
 from server.errors import AppError
 
 STATIC = Path(__file__).parent / "static"
-ROUTERS = (studies.router, participant.router, results.router)
+ROUTERS = (studies.router, participant.router, evaluation.router, realrobot.router,
+           results.router)
 
 
 def _is_page(request: Request) -> bool:

@@ -15,6 +15,7 @@ from sqlalchemy.orm import Session
 
 from server.models import (
     Demonstration,
+    JobStatus,
     Participant,
     Policy,
     SessionKind,
@@ -24,10 +25,11 @@ from server.models import (
     TrainingJob,
     utcnow,
 )
-from server.models.evaluation import Evaluation
+from server.models.evaluation import Evaluation, EvaluationRating, EvaluationView
 from server.models.membership import StudyOption
 from server.models.withdrawal import Withdrawal
 from sim.layout import get_layout, layout_names
+from study.protocol import EVALUATION_LAYOUTS, EvaluationPlan
 
 GREEN_DEMO, GREEN_RANDOM, AMBER = 1.0, 0.95, 0.85  # the issue's fidelity badge thresholds
 
@@ -69,6 +71,19 @@ class JobCell:
 
 
 @dataclass
+class EvalCell:
+    """A prepared evaluation's state: episodes watched and rated of all it shows."""
+
+    status: str
+    opened: bool
+    finished: bool
+    total: int  # episodes in the plan (conditions x layouts x scenarios)
+    watched: int = 0  # distinct episodes shown at least once
+    rated: int = 0  # episodes whose condition has been rated
+    error: str | None = None
+
+
+@dataclass
 class Row:
     id: int
     code: str
@@ -77,7 +92,14 @@ class Row:
     demo_questionnaire: bool = False
     jobs: dict[str, JobCell] = field(default_factory=dict)  # the newest job per layout
     real_robot: bool = False
-    evaluation: tuple[str, int, bool] | None = None  # status, steps done, finished
+    evaluation: EvalCell | None = None
+    trained: set[str] = field(default_factory=set)  # layouts with a policy at the study preset
+
+    @property
+    def can_prepare(self) -> bool:
+        """A policy in every evaluation layout, and no evaluation (or a failed one) yet."""
+        return set(EVALUATION_LAYOUTS) <= self.trained and (
+            self.evaluation is None or self.evaluation.status == "failed")
 
     def ready(self, layout: str) -> bool:
         kept, needed = self.demos.get(layout, (0, 1))
@@ -127,10 +149,7 @@ def grid(db: Session, study: Study, *, participant_id: int | None = None) -> tup
             StudySession.participant_id.in_(ids), StudySession.kind == SessionKind.REAL_ROBOT,
             StudySession.ended_at.is_not(None)).distinct()):
         rows[pid].real_robot = True
-    for pid, status, cursor, finished in db.execute(
-            select(Evaluation.participant_id, Evaluation.status, Evaluation.cursor,
-                   Evaluation.finished_at).where(Evaluation.participant_id.in_(ids))):
-        rows[pid].evaluation = (status, cursor, finished is not None)
+    _evaluations(db, rows, ids)
     jobs = db.execute(select(TrainingJob.id, TrainingJob.participant_id, TrainingJob.layout,
                              TrainingJob.status, TrainingJob.epoch, TrainingJob.total_epochs,
                              TrainingJob.error, TrainingJob.started_at)
@@ -145,7 +164,35 @@ def grid(db: Session, study: Study, *, participant_id: int | None = None) -> tup
                                               .where(Policy.job_id.in_(list(cells)))):
             c = cells[job_id]
             c.policy_id, c.fidelity, c.badge = pol_id, fid, fidelity_badge(fid)
+    for pid, lay in db.execute(
+            select(Policy.participant_id, Policy.layout).join(
+                TrainingJob, Policy.job_id == TrainingJob.id).where(
+                Policy.participant_id.in_(ids), TrainingJob.status == JobStatus.SUCCEEDED,
+                TrainingJob.preset == study.training_preset).distinct()):
+        rows[pid].trained.add(lay)  # what evaluation.default_policy would approve
     return layouts, list(rows.values())
+
+
+def _evaluations(db: Session, rows: dict[int, Row], ids: list[int]) -> None:
+    by_ev: dict[int, EvalCell] = {}
+    for ev_id, pid, status, order, opened, finished, error in db.execute(
+            select(Evaluation.id, Evaluation.participant_id, Evaluation.status, Evaluation.order,
+                   Evaluation.opened_at, Evaluation.finished_at, Evaluation.error)
+            .where(Evaluation.participant_id.in_(ids))):
+        total = len(EvaluationPlan(tuple(order)).episodes)
+        cell = EvalCell(status, opened is not None, finished is not None, total, error=error)
+        rows[pid].evaluation = by_ev[ev_id] = cell
+    if not by_ev:
+        return
+    for ev_id, n in db.execute(
+            select(EvaluationView.evaluation_id, func.count(EvaluationView.episode_id.distinct()))
+            .where(EvaluationView.evaluation_id.in_(list(by_ev)))
+            .group_by(EvaluationView.evaluation_id)):
+        by_ev[ev_id].watched = n
+    for ev_id, rated in db.execute(select(EvaluationRating.evaluation_id,
+                                          EvaluationRating.episodes_rated)
+                                   .where(EvaluationRating.evaluation_id.in_(list(by_ev)))):
+        by_ev[ev_id].rated += len(rated or [])
 
 
 def ready_to_train(rows: list[Row], layouts: list[str]) -> list[tuple[int, str]]:

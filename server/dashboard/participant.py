@@ -1,26 +1,34 @@
-"""A participant's page: demonstrations (plots, kept/discarded), answers, training jobs with a
-live progress bar and fidelity badge, policies with downloads, invites, withdrawal."""
+"""A participant's page: demonstrations (plots, kept/discarded, replay), answers, training jobs
+with a live progress bar, curve and fidelity badge, policies with downloads, the evaluation
+(:mod:`.evaluation`), the real-robot run (:mod:`.realrobot`), invites, withdrawal."""
 
 from __future__ import annotations
 
+import json
 import tempfile
 from pathlib import Path
 from typing import Annotated
 
 from fastapi import APIRouter, Form, Request
 from fastapi.responses import FileResponse, HTMLResponse, RedirectResponse, Response
+from markupsafe import Markup
+from pydantic import ValidationError
 from sqlalchemy import func, select
 
 from demos.plots import plot_demo
 from demos.processing import DemoRejected, process_stroke
 from demos.stroke import Stroke
-from server.dashboard import overview
+from server.dashboard import evaluation as eval_page
+from server.dashboard import overview, realrobot
 from server.dashboard.auth import MemberDep, OwnerDep, access
-from server.dashboard.render import page
+from server.dashboard.curve import curve_svg
+from server.dashboard.render import page, render
+from server.dashboard.replay import frames_json, replay_or_reason
 from server.dashboard.studies import _qr
 from server.deps import SessionDep, SettingsDep
-from server.errors import Invalid, NotFound
+from server.errors import AppError, Invalid, NotFound
 from server.models import Base, Demonstration, Policy, SurveyResponse, TrainingJob
+from server.schemas import JobCreate
 from server.security import new_token, token_hash
 from server.services import demos, participants, studies, training
 from server.services.audit import audit
@@ -38,7 +46,7 @@ def _jobs_ctx(db, viewer, participant_id: int) -> dict:
                       .order_by(TrainingJob.id.desc())).scalars().all()
     policies = {pol.job_id: pol for pol in db.scalars(
         select(Policy).where(Policy.participant_id == p.id))}
-    cells = []
+    cells, curves, newest = [], {}, set()
     for j in jobs:
         pol = policies.get(j.id)
         cell = overview.JobCell(j.id, j.status, j.epoch, j.total_epochs, j.error, j.started_at,
@@ -46,8 +54,23 @@ def _jobs_ctx(db, viewer, participant_id: int) -> dict:
         if pol is not None:
             cell.fidelity, cell.badge = pol.fidelity, overview.fidelity_badge(pol.fidelity)
         cells.append((j, cell, training.latest_metrics(db, j)))
+        # the live curve: every running job's, and the newest job's of each layout
+        if j.status == "running" or j.layout not in newest:
+            newest.add(j.layout)
+            if rows_ := training.job_metrics(db, j):
+                curves[j.id] = curve_svg(j.id, rows_, j.total_epochs)
     return {"viewer": viewer, "p": p, "study": study, "layouts": layouts,
-            "row": rows[0] if rows else None, "jobs": cells, "presets": list(PRESETS)}
+            "row": rows[0] if rows else None, "jobs": cells, "curves": curves,
+            "presets": list(PRESETS)}
+
+
+def _blind_answers(answers: list, ev) -> list[dict]:
+    """The answers table's rows, with an evaluation condition named as the participant saw it
+    until they have finished (see :mod:`.evaluation`)."""
+    names = eval_page.condition_names(ev)
+    return [{"questionnaire": a.questionnaire, "item": a.item, "score": a.score,
+             "condition": names.get(a.condition, a.condition) if a.questionnaire != "real_robot"
+             else a.condition} for a in answers]
 
 
 @router.get("/participants/{participant_id}", response_class=HTMLResponse)
@@ -71,8 +94,14 @@ def participant_page(request: Request, participant_id: int, viewer: MemberDep,
         SurveyResponse.questionnaire, SurveyResponse.condition, SurveyResponse.item)).all()
     files = {pol.id: training.policy_files(settings, pol) for pol in db.scalars(
         select(Policy).where(Policy.participant_id == participant_id))}
-    return page(request, "participant.html", demos=by_layout, answers=answers,
-                files=files, invite=None, **ctx)
+    ev_ctx = eval_page.section_ctx(db, viewer, ctx["p"])
+    # the sections are the fragments their actions answer with, rendered in their own context
+    sections = {"evaluation_html": Markup(render(request, "_evaluation.html", **ev_ctx)),
+                "realrobot_html": Markup(render(request, "_realrobot.html",
+                                                **realrobot.section_ctx(db, viewer, ctx["p"])))}
+    return page(request, "participant.html", demos=by_layout,
+                answers=_blind_answers(answers, ev_ctx["ev"]), files=files, invite=None,
+                form=_form_defaults(ctx["study"]), **sections, **ctx)
 
 
 @router.get("/participants/{participant_id}/jobs", response_class=HTMLResponse)
@@ -83,22 +112,68 @@ def jobs_fragment(request: Request, participant_id: int, viewer: MemberDep,
     return page(request, "_jobs.html", **_jobs_ctx(db, viewer, participant_id))
 
 
+def _form_defaults(study) -> dict:
+    return {"layout": "", "preset": "", "epochs": "", "steps_per_epoch": "", "other": "",
+            "study_preset": PRESETS[study.training_preset]}
+
+
+def _json_value(text: str):
+    # (decision) a typed value is read as JSON ("3" is 3, "[32, 32]" a list, "true" a boolean)
+    # and anything else as a string: the same value a REST body would carry, so the same checks
+    # and the same messages apply
+    try:
+        return json.loads(text)
+    except ValueError:
+        return text
+
+
+def parse_overrides(form: dict[str, str]) -> dict:
+    """The overrides a training form names: its epochs and steps-per-epoch fields and one
+    ``name = value`` per line of its other fields (``Invalid`` naming a line it cannot read)."""
+    out = {k: _json_value(form[k].strip()) for k in ("epochs", "steps_per_epoch")
+           if form.get(k, "").strip()}
+    for line in form.get("other", "").splitlines():
+        if not line.strip() or line.lstrip().startswith("#"):
+            continue
+        name, eq, value = line.partition("=")
+        if not eq or not name.strip():
+            raise Invalid(f"overrides: write one field per line as name = value, got "
+                          f"{line.strip()!r}")
+        out[name.strip()] = _json_value(value.strip())
+    return out
+
+
 @router.post("/participants/{participant_id}/training", response_class=HTMLResponse)
 @access("member")
-def start_training(request: Request, participant_id: int, viewer: MemberDep, db: SessionDep,
-                   settings: SettingsDep, layout: Annotated[str, Form()] = "",
-                   preset: Annotated[str, Form()] = "") -> Response:
+async def start_training(request: Request, participant_id: int, viewer: MemberDep,
+                         db: SessionDep, settings: SettingsDep) -> Response:
+    """Start a training with the study's preset or another, and field overrides, validated as
+    ``POST /participants/{id}/training-jobs`` validates them (the same messages)."""
     p = participants.get_participant(db, participant_id)
+    raw = await request.form()
+    form = {k: str(raw.get(k, "")) for k in ("layout", "preset", "epochs", "steps_per_epoch",
+                                           "other")}
+    message = error = None
     try:
-        job = training.create_job(db, participant=p, layout=layout,
-                                  preset_name=preset or None, actor=viewer.actor)
-        enqueue_job(settings, job.id)
-        error = None
-    except Invalid as err:
+        try:
+            body = JobCreate(layout=form["layout"], preset=form["preset"] or None,
+                             overrides=parse_overrides(form))
+        except ValidationError as err:  # worded as server.errors words the REST 422
+            raise Invalid("; ".join(f"{'.'.join(str(x) for x in e['loc']) or 'body'}: "
+                                    f"{e['msg']}" for e in err.errors()[:10])) from None
+        job = training.create_job(db, participant=p, layout=body.layout,
+                                  preset_name=body.preset, overrides=body.overrides,
+                                  actor=viewer.actor)
+        enqueue_job(settings, job.id)  # after its commit
+        message = (f"Training job {job.id} queued: {job.layout}, preset {job.preset}"
+                   + (f", overrides {json.dumps(body.overrides)}" if body.overrides else ""))
+    except AppError as err:
         db.rollback()
         error = err.message
-    return page(request, "_jobs.html", status_code=422 if error else 200, error=error,
-                **_jobs_ctx(db, viewer, participant_id))
+    ctx = _jobs_ctx(db, viewer, participant_id)
+    values = {**_form_defaults(ctx["study"]), **(form if error else {})}
+    return page(request, "_train_form.html", status_code=422 if error else 200,
+                train_error=error, message=message, form=values, oob=True, **ctx)
 
 
 @router.post("/training-jobs/{training_job_id}/cancel", response_class=HTMLResponse)
@@ -142,6 +217,18 @@ def demo_plot(demonstration_id: int, viewer: MemberDep, db: SessionDep) -> Respo
         body = out.read_bytes()
     return Response(body, media_type="image/png",
                     headers={"Cache-Control": "private, max-age=3600"})
+
+
+@router.get("/demonstrations/{demonstration_id}/replay", response_class=HTMLResponse)
+@access("member")
+def demo_replay(request: Request, demonstration_id: int, viewer: MemberDep,
+                db: SessionDep) -> Response:
+    """The replay of one demonstration (``replay.js`` animates it), loaded on request."""
+    d = demos.get_demo(db, demonstration_id)
+    data, reason = replay_or_reason(Stroke.model_validate(d.stroke))
+    return page(request, "_replay.html", viewer=viewer, d=d, r=data, reason=reason,
+                frames=frames_json(data) if data else "",
+                n_frames=len(data["frames"]) if data else 0)
 
 
 @router.post("/demonstrations/{demonstration_id}/kept")

@@ -10,6 +10,7 @@ from fastapi.responses import HTMLResponse
 from jinja2 import Environment, FileSystemLoader, select_autoescape
 
 from server.dashboard.auth import CSRF_FIELD
+from server.dashboard.overview import fidelity_badge
 
 TEMPLATES = Path(__file__).parent / "templates"
 _env = Environment(loader=FileSystemLoader(TEMPLATES), autoescape=select_autoescape(),
@@ -29,6 +30,7 @@ def _pct(x: float | None) -> str:
 
 _env.filters["duration"] = _duration
 _env.filters["pct"] = _pct
+_env.filters["badge"] = fidelity_badge
 
 
 def render(request: Request, template: str, **ctx: Any) -> str:
