@@ -33,17 +33,24 @@ class Batch(NamedTuple):
 
 
 class _Store:
+    """Transitions as rows of one packed ``(capacity, 2 D + 4)`` tensor: obs, action, reward,
+    next_obs, not_done side by side. The fields are column views of it (the buffer's API), and
+    a minibatch is one row gather instead of one per field (``navstudy bench train
+    --end-to-end``: sampling took ~2.5 % of a fast training's wall time with five)."""
+
     def __init__(self, capacity: int, obs_dim: int, device: torch.device) -> None:
         self.capacity = int(capacity)
         self.device = device
-        z = lambda *shape: torch.zeros(shape, dtype=torch.float32, device=device)  # noqa: E731
-        self.obs, self.next_obs = z(capacity, obs_dim), z(capacity, obs_dim)
-        self.action = z(capacity, 2)
-        self.reward, self.not_done = z(capacity), z(capacity)
+        self.data = torch.zeros((self.capacity, 2 * obs_dim + 4), dtype=torch.float32,
+                                device=device)
+        self._columns = _columns(obs_dim)
+        self.obs, self.action, self.reward, self.next_obs, self.not_done = _fields(
+            self.data, self._columns)
         self.size = 0
 
-    def take(self, idx: torch.Tensor) -> tuple[torch.Tensor, ...]:
-        return tuple(getattr(self, k)[idx] for k in FIELDS)
+    def take(self, idx: torch.Tensor) -> torch.Tensor:
+        """The packed rows ``idx`` (split them with :func:`_fields`)."""
+        return self.data[idx]
 
     def state_dict(self) -> dict:
         # clones: a slice would make torch.save write all capacity rows
@@ -54,6 +61,16 @@ class _Store:
         n = self.size = int(state["size"])
         for key in FIELDS:
             getattr(self, key)[:n] = state[key].to(self.device)
+
+
+def _columns(obs_dim: int) -> list[slice | int]:
+    d = obs_dim
+    return [slice(0, d), slice(d, d + 2), d + 2, slice(d + 3, 2 * d + 3), 2 * d + 3]
+
+
+def _fields(rows: torch.Tensor, columns: list[slice | int]) -> list[torch.Tensor]:
+    """The five field views of packed rows ``(..., 2 D + 4)``."""
+    return [rows[..., c] for c in columns]
 
 
 class ReplayBuffer(_Store):
@@ -68,13 +85,13 @@ class ReplayBuffer(_Store):
         """Append ``n`` transitions (actions in actor space)."""
         n = len(obs)
         idx = (self.ptr + np.arange(n)) % self.capacity
-        t = lambda a: torch.as_tensor(np.asarray(a), dtype=torch.float32)  # noqa: E731
-        i = torch.as_tensor(idx, device=self.device)
-        self.obs[i] = t(obs).to(self.device)
-        self.action[i] = t(action_u).to(self.device)
-        self.reward[i] = t(reward).to(self.device)
-        self.next_obs[i] = t(next_obs).to(self.device)
-        self.not_done[i] = 1.0 - t(terminated).to(self.device)
+        # one packed block (float32 as each field's own tensor would round it), one write
+        rows = np.empty((n, self.data.shape[1]), dtype=np.float32)
+        (o, a, r, no, nd) = _fields(rows, self._columns)
+        o[:], a[:], r[:], no[:] = obs, action_u, reward, next_obs
+        nd[:] = 1.0 - np.asarray(terminated, dtype=np.float32)
+        self.data[torch.as_tensor(idx, device=self.device)] = torch.from_numpy(rows).to(
+            self.device)
         self.ptr = int((self.ptr + n) % self.capacity)
         self.size = min(self.size + n, self.capacity)
 
@@ -118,8 +135,9 @@ def merged_batch(demo: DemoBuffer, exp: ReplayBuffer, n_demo: int, n_exp: int,
     """64 demo + 64 experience transitions (by default), demo rows first."""
     d = torch.randint(0, demo.size, (n_demo,), generator=gen, device=gen.device)
     e = torch.randint(0, exp.size, (n_exp,), generator=gen, device=gen.device)
-    parts = [torch.cat(pair) for pair in zip(demo.take(d), exp.take(e), strict=True)]
-    return Batch(*parts, n_demo=n_demo)
+    rows = torch.cat([demo.take(d), exp.take(e)])
+    # contiguous fields: what the learner's batched matmuls read
+    return Batch(*(f.contiguous() for f in _fields(rows, demo._columns)), n_demo=n_demo)
 
 
 def stack_batches(batches: list[Batch]) -> Batch:

@@ -7,14 +7,13 @@ else of navstudy to run a policy.
 
 from __future__ import annotations
 
-import logging
-import warnings
 from pathlib import Path
 
 import numpy as np
 import torch
 from torch import nn
 
+from sim.files import atomic_write
 from trainer.learner import Learner
 from trainer.rundir import RunFile
 from trainer.td3bc import Actor, Normalizer
@@ -56,23 +55,61 @@ def export_policy(learner: Learner, out_dir: str | Path, run: int = 0) -> dict[s
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     module = exported_module(learner, run)
-    example = torch.zeros(1, learner.obs_dim)
     ts_path = out_dir / TORCHSCRIPT
     torch.jit.save(torch.jit.script(module), ts_path)
     onnx_path = out_dir / ONNX
-    batch = torch.export.Dim("batch", min=1)
-    # the exporter is chatty about its own internals (warnings, and log lines about optional
-    # torchvision operators this policy does not use)
-    quiet = logging.getLogger("torch.onnx")
-    level = quiet.level
-    quiet.setLevel(logging.ERROR)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        torch.onnx.export(module, (example,), onnx_path, input_names=["obs"],
-                          output_names=["action"], dynamic_shapes=({0: batch},), dynamo=True,
-                          external_data=False, verbose=False)
-    quiet.setLevel(level)
+    with atomic_write(onnx_path) as f:
+        f.write(onnx_model(module).SerializeToString())
     return {"torchscript": ts_path, "onnx": onnx_path}
+
+
+def onnx_model(module: ExportedPolicy):
+    """The policy as an ONNX graph, built node by node: the same operations in the same order
+    as :meth:`ExportedPolicy.forward` (normalise, MatMul + Add and Relu per layer, Tanh, scale).
+
+    (decision) Built directly rather than traced by ``torch.onnx.export``: the exporter's first
+    call in a process imports and runs its tracing stack, ~12 s of a fast training's wall time
+    (``navstudy bench train --end-to-end``: 39 % of a 2-epoch run), for a graph of a dozen nodes.
+    Opset 17 (every onnxruntime since 1.11 reads it); the batch dimension is dynamic.
+    """
+    import onnx
+    from onnx import TensorProto, helper, numpy_helper
+
+    inits, nodes = [], []
+
+    def const(name: str, value: torch.Tensor) -> str:
+        inits.append(numpy_helper.from_array(value.detach().cpu().numpy().astype(np.float32),
+                                             name))
+        return name
+
+    def node(op: str, *inputs: str) -> str:
+        out = f"{op.lower()}_{len(nodes)}"
+        nodes.append(helper.make_node(op, list(inputs), [out]))
+        return out
+
+    x = node("Sub", "obs", const("mean", module.normalizer.mean))
+    x = node("Div", x, const("std", module.normalizer.std))
+    linears = [m for m in module.actor.net if isinstance(m, nn.Linear)]
+    for i, lin in enumerate(linears):
+        x = node("MatMul", x, const(f"w{i}", lin.weight.t()))
+        x = node("Add", x, const(f"b{i}", lin.bias))
+        if i < len(linears) - 1:
+            x = node("Relu", x)
+    x = node("Tanh", x)
+    # low + (u + 1) * 0.5 * (high - low), evaluated left to right as forward() does
+    x = node("Add", x, const("one", torch.tensor(1.0)))
+    x = node("Mul", x, const("half", torch.tensor(0.5)))
+    x = node("Mul", x, const("range", module.high - module.low))
+    nodes.append(helper.make_node("Add", [const("low", module.low), x], ["action"]))
+    graph = helper.make_graph(
+        nodes, "navstudy_policy",
+        [helper.make_tensor_value_info("obs", TensorProto.FLOAT, ["batch", len(
+            module.normalizer.mean)])],
+        [helper.make_tensor_value_info("action", TensorProto.FLOAT, ["batch", 2])], inits)
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)],
+                              producer_name="navstudy", ir_version=8)
+    onnx.checker.check_model(model)
+    return model
 
 
 def load_torchscript_policy(path: str | Path):
