@@ -101,8 +101,11 @@ class TrainConfig:
     learner: Literal["fast", "reference"] = "fast"
     # matmul precision of the fast learner: "fp32", or "bf16" (matmuls in bfloat16, fp32
     # master weights, optimiser and losses; docs/decisions/bf16-precision.md); the reference
-    # learner is fp32 only
-    precision: Literal["fp32", "bf16"] = "fp32"
+    # learner is fp32 only; "auto": bf16 where the hardware has native bf16 and a start-up
+    # probe finds it faster, else fp32 (trainer.precision; the trainer records the resolved
+    # one). (decision) fp32 stays the default, batched groups included: bf16 has not been
+    # validated on every persona x layout at this preset
+    precision: Literal["fp32", "bf16", "auto"] = "fp32"
 
     def __post_init__(self) -> None:
         positive = ("actor_lr", "critic_lr", "batch_demo", "batch_exp", "buffer_size",
@@ -126,15 +129,16 @@ class TrainConfig:
                              f"({self.batch_exp})")
         if self.learner not in ("fast", "reference"):
             raise ValueError(f"learner must be 'fast' or 'reference', got {self.learner!r}")
-        if self.precision not in ("fp32", "bf16"):
-            raise ValueError(f"precision must be 'fp32' or 'bf16', got {self.precision!r}")
+        if self.precision not in ("fp32", "bf16", "auto"):
+            raise ValueError(f"precision must be 'fp32', 'bf16' or 'auto', got "
+                             f"{self.precision!r}")
         if self.bc_reduction not in ("sum", "mean"):
             raise ValueError(f"bc_reduction must be 'sum' or 'mean', got {self.bc_reduction!r}")
         if self.actor_q not in ("min", "q1"):
             raise ValueError(f"actor_q must be 'min' or 'q1', got {self.actor_q!r}")
         if self.placement not in ("demos", "scenario"):
             raise ValueError(f"placement must be 'demos' or 'scenario', got {self.placement!r}")
-        if self.learner == "reference" and self.precision != "fp32":
+        if self.learner == "reference" and self.precision == "bf16":
             raise ValueError("the reference learner runs in fp32 only; use learner=fast for "
                              "bf16")
         if self.steps_per_epoch % self.num_envs:
