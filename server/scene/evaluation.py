@@ -246,6 +246,7 @@ class EvaluationSession:
         if self.panel is not None:
             for h in (self.panel.left, self.panel.right):
                 h.disabled = name != "eye"
+        self.stage.see_through(cam.position if name == "overview" else None)
         with self.client.atomic():
             self.client.camera.up_direction = cam.up
             self.client.camera.position = cam.position

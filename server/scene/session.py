@@ -256,6 +256,7 @@ class DemoSession:
             return
         self.view = name
         self.camera_pose = views.apply(self.client, self.stage, name)
+        self.stage.see_through(self.camera_pose.position if name == "overview" else None)
         if self.panel is not None:
             self.panel.view.label = f"View: {VIEWS[name]}"  # the active one, marked
             self.panel.turn_left.visible = self.panel.turn_right.visible = name == "human"

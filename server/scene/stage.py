@@ -24,6 +24,10 @@ FLOOR_THICKNESS = 0.02  # m; the floor's top face is z = 0
 GOAL_COLOR = (40, 180, 60)
 WALL_COLOR = (150, 150, 160)
 FURNITURE_COLOR = (150, 110, 70)
+# (decision) In the overview, a wall between the camera and the floor is drawn see-through:
+# 1 m high, it hid the strip of floor behind it (about 0.6 m in the corridor at 1280x800), where
+# paths along that wall run. Other views and walls stay solid.
+SEE_THROUGH = 0.15  # opacity of such a wall
 
 
 @dataclass
@@ -35,6 +39,20 @@ class Stage:
     floor: viser.BoxHandle
     robot: viser.FrameHandle
     nodes: list = field(default_factory=list)
+    client: viser.ClientHandle | None = None
+    root: str = "/world"
+    clear_walls: frozenset[int] = frozenset()  # obstacles drawn see-through now
+
+    def see_through(self, camera: tuple[float, float, float] | None) -> None:
+        """Draw the walls between ``camera`` and the floor see-through (None: all solid)."""
+        want = frozenset() if camera is None else frozenset(_walls_in_front(self.layout, camera))
+        if want == self.clear_walls or self.client is None:
+            return
+        for i in want ^ self.clear_walls:
+            handle = _obstacle(self.client.scene, self.layout, i, self.root,
+                               SEE_THROUGH if i in want else None)
+            self.nodes = [n for n in self.nodes if n.name != handle.name] + [handle]
+        self.clear_walls = want
 
     def reset_robot(self) -> None:
         """Put the robot back on its start pose."""
@@ -138,13 +156,7 @@ def build_stage(client: viser.ClientHandle, layout: Layout, scenario: Scenario,
                             section_size=1.0, position=((x0 + x1) / 2, (y0 + y1) / 2, 0.001),
                             shadow_opacity=0.0))
     for i in range(layout.n_obstacles):
-        cx, cy = layout.box_center[i]
-        sx, sy = 2 * layout.box_half[i]
-        height = float(layout.box_height[i])
-        color = WALL_COLOR if layout.obstacle_kinds[i] == "wall" else FURNITURE_COLOR
-        nodes.append(s.add_box(f"{root}/obstacles/{layout.obstacle_names[i]}", color=color,
-                               dimensions=(sx, sy, height), position=(cx, cy, height / 2),
-                               wxyz=tf.SO3.from_z_radians(float(layout.box_yaw[i])).wxyz))
+        nodes.append(_obstacle(s, layout, i, root, None))
 
     nodes += _human(s, root, scenario)
 
@@ -163,4 +175,31 @@ def build_stage(client: viser.ClientHandle, layout: Layout, scenario: Scenario,
     goal = _cone(0.15, 0.4)
     nodes.append(s.add_mesh_simple(f"{root}/goal", goal.vertices, goal.faces, color=GOAL_COLOR,
                                    position=(gx, gy, 0.0), cast_shadow=False))
-    return Stage(layout, scenario, floor, robot, nodes)
+    return Stage(layout, scenario, floor, robot, nodes, client, root)
+
+
+def _obstacle(s, layout: Layout, i: int, root: str, opacity: float | None) -> viser.BoxHandle:
+    """Obstacle ``i`` as a box (added again under the same name, it replaces the old one)."""
+    cx, cy = layout.box_center[i]
+    sx, sy = 2 * layout.box_half[i]
+    height = float(layout.box_height[i])
+    color = WALL_COLOR if layout.obstacle_kinds[i] == "wall" else FURNITURE_COLOR
+    return s.add_box(f"{root}/obstacles/{layout.obstacle_names[i]}", color=color,
+                     dimensions=(sx, sy, height), position=(cx, cy, height / 2),
+                     wxyz=tf.SO3.from_z_radians(float(layout.box_yaw[i])).wxyz,
+                     opacity=opacity)
+
+
+def _walls_in_front(layout: Layout, camera: tuple[float, float, float]) -> list[int]:
+    """The walls beyond the floor's edge on the camera's side (seen from above the floor)."""
+    x0, y0, x1, y1 = layout.bounds
+    out = []
+    for i in range(layout.n_obstacles):
+        if layout.obstacle_kinds[i] != "wall":
+            continue
+        c = np.asarray(layout.box_center[i], np.float64)
+        beyond_x = (c[0] < x0 and camera[0] < x0) or (c[0] > x1 and camera[0] > x1)
+        beyond_y = (c[1] < y0 and camera[1] < y0) or (c[1] > y1 and camera[1] > y1)
+        if beyond_x or beyond_y:
+            out.append(i)
+    return out

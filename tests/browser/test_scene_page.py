@@ -4,8 +4,16 @@ study's fresh participant gets from the printed link to the drawing screen."""
 
 from __future__ import annotations
 
+import numpy as np
+
 from server import sample
-from tests.browser.conftest import Env, open_scene, shot, wait_for
+from server.db import session_scope
+from server.scene.scene_math import hex_rgb
+from server.scene.stage import GOAL_COLOR
+from server.services import participants, studies
+from server.services.participants import invite_url
+from sim.robot import ROBOT_HEIGHT
+from tests.browser.conftest import Env, open_scene, settle_camera, shot, wait_for, watch_camera
 
 
 def test_no_developer_panel_and_no_token_in_the_address_bar(env: Env, context) -> None:
@@ -47,3 +55,99 @@ def test_the_sample_studys_fresh_participant_reaches_the_drawing_screen(env: Env
     page.get_by_role("button", name="Watch replay").wait_for(timeout=15_000)
     assert s.stage is not None and s.drawing.enabled
     shot(page, "13_fresh_sample_participant")
+
+
+# -- framing at 1280x800: the whole floor, robot, person and goal left of the panel ------------
+WIDE = {"width": 1280, "height": 800}
+
+
+def _pixel(session, xyz) -> tuple[float, float]:
+    """Where the browser draws a world point, from the camera it reports (1280x800)."""
+    import viser.transforms as tf
+
+    cam = session.client.camera
+    pc = tf.SO3(np.asarray(cam.wxyz)).as_matrix().T @ (np.asarray(xyz) - cam.position)
+    f = (WIDE["height"] / 2) / np.tan(cam.fov / 2)
+    return WIDE["width"] / 2 + f * pc[0] / pc[2], WIDE["height"] / 2 + f * pc[1] / pc[2]
+
+
+def _patch(img: np.ndarray, xy: tuple[float, float], r: int) -> np.ndarray:
+    x, y = int(round(xy[0])), int(round(xy[1]))
+    return img[max(0, y - r):y + r + 1, max(0, x - r):x + r + 1].reshape(-1, 3).astype(int)
+
+
+def _floor_like(patch: np.ndarray) -> bool:
+    """Some pixel is the floor's light grey: lit 217-226, about 200 through the overview's
+    see-through wall; a solid wall renders 190 or darker, the page's background white."""
+    lo, hi = patch.min(axis=1), patch.max(axis=1)
+    return bool(((lo >= 193) & (hi <= 240) & (hi - lo <= 12)).any())
+
+
+def _near(patch: np.ndarray, rgb, cos: float | None) -> bool:
+    """Some pixel has the colour ``rgb`` as lit: the same hue (cosine of the colour vectors
+    at least ``cos``, lighting scales a face's colour), or for a dark grey (``cos`` None)
+    within 60 of it."""
+    rgb = np.asarray(rgb, float)
+    if cos is None:
+        return bool((np.linalg.norm(patch - rgb, axis=1) < 60).any())
+    norm = np.linalg.norm(patch, axis=1) * np.linalg.norm(rgb)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        sim = (patch @ rgb) / norm
+    return bool(((sim >= cos) & (patch.max(axis=1) >= 60)).any())
+
+
+def test_every_preset_frames_the_whole_floor_robot_person_and_goal(env: Env, browser) -> None:
+    from PIL import Image
+
+    with session_scope(env.settings.db_url) as db:  # ranks 0 and 4: corridor, room first
+        study = studies.create_study(db, name="framing", scene_order="counterbalanced",
+                                     actor="test")
+        made = [participants.create_participant(db, study_id=study.id, actor="test")
+                for _ in range(5)]
+        for p, _ in made:
+            participants.record_consent(db, participant=p)
+        runs = [(made[i][0].id, invite_url(env.settings, made[i][1])) for i in (0, 4)]
+    ctx = browser.new_context(viewport=WIDE)
+    try:
+        for pid, url in runs:
+            page = ctx.new_page()
+            open_scene(page, url, button="Start")
+            page.get_by_role("button", name="Start").click()
+            s = env.session(pid, "drawing")
+            layout, sc = s.stage.layout, s.stage.scenario
+            x0, y0, x1, y1 = layout.bounds
+            for view, button in (("overview", "Overview"), ("top", "Top-down")):
+                watch_camera(s)
+                page.get_by_role("button", name=button).click()
+                wait_for(lambda view=view, s=s: s.view == view, what=f"the {view} view")
+                settle_camera(s)
+                # the panel's mark of the view arrives after the camera; then two painted
+                # frames, so the screenshot shows the scene at the new camera
+                page.get_by_text(f"View: {button}").first.wait_for(timeout=15_000)
+                page.evaluate("new Promise(r => requestAnimationFrame(() => "
+                              "requestAnimationFrame(r)))")
+                path = shot(page, f"14_framing_{layout.name}_{view}")
+                img = np.asarray(Image.open(path).convert("RGB"))
+                # the panel's left edge: where its buttons begin
+                edge = page.get_by_role("button", name="Watch replay").bounding_box()["x"]
+                assert edge >= WIDE["width"] - 420
+                inset = 0.12
+                for cx, cy in ((x0, y0), (x0, y1), (x1, y0), (x1, y1)):
+                    xy = _pixel(s, (cx + inset * np.sign(x1 + x0 - 2 * cx),
+                                    cy + inset * np.sign(y1 + y0 - 2 * cy), 0.0))
+                    assert 0 <= xy[0] < edge and 0 <= xy[1] < WIDE["height"], (view, cx, cy, xy)
+                    assert _floor_like(_patch(img, xy, 2)), \
+                        f"{layout.name} {view}: floor corner ({cx}, {cy}) not seen at {xy}"
+                hx, hy, hyaw = sc.human  # a shoulder: the torso's colour from either view
+                shoulder = (hx - 0.18 * np.sin(hyaw), hy + 0.18 * np.cos(hyaw), 1.36)
+                things = {"robot": ((*sc.robot_start[:2], ROBOT_HEIGHT), (60, 60, 70), None),
+                          "goal": ((*sc.goal, 0.15), GOAL_COLOR, 0.97),
+                          "person": (shoulder, hex_rgb(sc.color), 0.95)}
+                for what, (xyz, rgb, cos) in things.items():
+                    xy = _pixel(s, xyz)
+                    assert 0 <= xy[0] < edge and 0 <= xy[1] < WIDE["height"], (what, view, xy)
+                    assert _near(_patch(img, xy, 4), rgb, cos), \
+                        f"{layout.name} {view}: the {what} is not drawn at {xy}"
+            page.close()
+    finally:
+        ctx.close()
