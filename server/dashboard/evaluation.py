@@ -3,8 +3,10 @@ layout), open it, and follow it: episodes per condition watched and rated, and t
 
 (decision) Blinded until the participant has finished: before the final questionnaire is
 answered, the dashboard names each condition only by the label the participant sees
-("Robot A".."C"), here and in the participant's answers table, so the experimenter who
-supervises the appointment cannot steer it. Afterwards the approach behind each label shows.
+("Robot A".."C"), here and in the participant's answers table, and shows an episode as
+"stored" without its outcome (a policy that collides everywhere would name itself), so the
+experimenter who supervises the appointment cannot steer it. Afterwards the approach behind
+each label and every outcome show.
 The REST API keeps the experimenter's unblinded view (analysis and exports need it).
 """
 

@@ -14,7 +14,14 @@ from server.dashboard.auth import MemberDep, access
 from server.dashboard.render import page
 from server.deps import SessionDep
 from server.errors import AppError, Conflict, Invalid
-from server.models import Participant, Policy, SessionKind, SurveyResponse, utcnow
+from server.models import (
+    Experimenter,
+    Participant,
+    Policy,
+    SessionKind,
+    SurveyResponse,
+    utcnow,
+)
 from server.models.dashboard_realrobot import RealRobotRun
 from server.services import evaluation, participants, sessions
 from server.services.audit import audit
@@ -33,9 +40,21 @@ def section_ctx(db: Session, viewer, participant: Participant, **extra) -> dict:
         SurveyResponse.questionnaire == REAL_ROBOT.id).order_by(SurveyResponse.id))}
     policies = list(db.scalars(select(Policy).where(Policy.participant_id == participant.id)
                                .order_by(Policy.id.desc())))
-    return {"viewer": viewer, "p": participant, "run": run_of(db, participant),
-            "answers": answers, "policies": policies, "q": REAL_ROBOT,
+    run = run_of(db, participant)
+    return {"viewer": viewer, "p": participant, "run": run, "answers": answers,
+            "who": _names(db, run), "policies": policies, "q": REAL_ROBOT,
             "scale": list(zip(LIKERT, ANCHORS, strict=True)), "values": {}, **extra}
+
+
+def _names(db: Session, run: RealRobotRun | None) -> dict[str, str]:
+    """The run's actors ("experimenter:3") by account name, for the page."""
+    out = {}
+    for actor in (run.marked_by, run.answers_entered_by) if run else ():
+        kind, _, num = (actor or "").partition(":")
+        exp = db.get(Experimenter, int(num)) if kind == "experimenter" and num.isdigit() else None
+        if actor:
+            out[actor] = exp.username if exp else actor
+    return out
 
 
 def mark_done(db: Session, *, participant: Participant, policy_id: int | None,

@@ -36,7 +36,7 @@ def replay_data(stroke: Stroke) -> dict:
     layout = get_layout(stroke.layout)
     sc = layout.scenario(stroke.scenario)
     x0, y0, x1, y1 = layout.bounds
-    fig = Figure(figsize=(min(12.0, 1 + 1.1 * (x1 - x0)), 0.8 + 1.1 * (y1 - y0)), dpi=DPI)
+    fig = Figure(figsize=(min(9.0, 0.9 + 0.8 * (x1 - x0)), 0.7 + 0.8 * (y1 - y0)), dpi=DPI)
     ax = fig.subplots()
     draw_layout(ax, layout)
     draw_human(ax, sc.human, sc.color)

@@ -154,6 +154,8 @@ def test_evaluation_prepare_open_and_blinded_until_the_end(srv: Server) -> None:
     assert 'hx-trigger="every 2s"' in text  # polled while the session runs
     page = c.get(f"/participants/{p.id}").text
     assert not APPROACH_NAMES.search(re.sub(r"<[^>]+>", " ", section(c, p.id)))
+    assert "<td>stored</td>" in text and not re.search(r"<td>(success|collision|timeout)</td>",
+                                                       text)  # outcomes would name a robot
     answers = page[page.index('id="ans-h"'):page.index('id="train-h"')]
     assert first_label in answers and not APPROACH_NAMES.search(re.sub(r"<[^>]+>", " ",
                                                                          answers))
@@ -166,6 +168,8 @@ def test_evaluation_prepare_open_and_blinded_until_the_end(srv: Server) -> None:
         labels = dict(ev.labels)
     text = section(c, p.id)
     assert "Finished" in text and "rated 24 of 24" in text and "(blinded" not in text
+    assert "<td>stored</td>" not in text and text.count("<td>success</td>") + text.count(
+        "<td>collision</td>") + text.count("<td>timeout</td>") == 24
     assert f"{labels['own_policy']} = Ours" in text and f"{labels['dwa']} = DWA" in text
     assert "Final questionnaire:" in text
     assert f">{PERSONALISATION_IMPORTANCE.items[0].id} 5</span>" in text
@@ -189,7 +193,7 @@ def test_real_robot_run_marked_done_and_answers_entered_on_their_behalf(srv: Ser
     r = c.post(f"{base}/done", data={"csrf": csrf, "policy_id": "999999"})
     assert r.status_code == 422 and "is not one of" in alert(r.text)
     r = c.post(f"{base}/done", data={"csrf": csrf, "policy_id": ""})
-    assert r.status_code == 200 and "<strong>Done</strong> · marked by" in r.text
+    assert r.status_code == 200 and f"<strong>Done</strong> · marked by {srv.username}" in r.text
     r = c.post(f"{base}/done", data={"csrf": csrf})
     assert r.status_code == 422 and "marked done already" in alert(r.text)
     row = re.search(rf'<tr id="row-{p.code}">.*?</tr>', c.get(
@@ -202,7 +206,7 @@ def test_real_robot_run_marked_done_and_answers_entered_on_their_behalf(srv: Ser
     assert 'value="5" checked' in r.text  # what was chosen stays chosen
     r = c.post(f"{base}/answers", data={"csrf": csrf, **{k: str(v) for k, v in
                                                         REAL_ROBOT.items()}})
-    assert r.status_code == 200 and "on P" in r.text and "behalf" in r.text
+    assert r.status_code == 200 and f"Entered by {srv.username} on {p.code}'s behalf" in r.text
     r = c.post(f"{base}/answers", data={"csrf": csrf, **{k: str(v) for k, v in
                                                         REAL_ROBOT.items()}})
     assert r.status_code == 422 and "entered already" in alert(r.text)
