@@ -5,8 +5,11 @@ then N participants at once, each submitting S persona strokes with their own in
 Reports end-to-end latency percentiles, the server-reported processing time (``Server-Timing``:
 the wait for the stroke-processing pool plus the processing) and the latency *excluding* it
 (HTTP, auth, the DB write, queueing, JSON), and ``/healthz`` probed ten times a second during
-the load. By default the same load runs twice, each on a fresh server: first with processing
-in the request threads (the server before issue 19 item 14), then with the process pool.
+the load. Each run first sends ten strokes and probes one at a time (the single-request time
+on this machine now, which the loaded p99s are divided by), and splits the time excluding
+processing into its parts from the server's own ``Navstudy-Timing`` (outside the app, around
+the route function, in it). By default the same load runs twice, each on a fresh server: first with
+processing in the request threads (the server before issue 19 item 14), then with the pool.
 """
 
 from __future__ import annotations
@@ -53,7 +56,23 @@ def _wait_up(url: str, proc: subprocess.Popen, timeout: float = 300.0) -> None:
 
 
 def _pct(a: list[float] | np.ndarray, q: float) -> float:
+    a = np.asarray(a, dtype=float)
+    a = a[~np.isnan(a)]
     return round(float(np.percentile(a, q)), 2) if len(a) else float("nan")
+
+
+def _ratio(a: float, b: float) -> float:
+    return round(a / b, 1) if b > 0 else float("nan")
+
+
+def _timings(header: str) -> dict[str, float]:
+    """``Server-Timing: processing;dur=1.5, handler;dur=3.0`` as ``{"processing": 1.5, ...}``."""
+    out = {}
+    for metric in header.split(","):
+        name, _, dur = metric.strip().partition(";dur=")
+        if name and dur:
+            out[name] = float(dur)
+    return out
 
 
 def _run_load(settings: Settings, tokens: list[tuple[int, str]], pool: list, *,
@@ -79,6 +98,23 @@ def _run_load(settings: Settings, tokens: list[tuple[int, str]], pool: list, *,
                                 "Content-Type": "application/json"})
         if r.status_code != 201:
             raise RuntimeError(f"warm-up stroke: {r.status_code} {r.text[:200]}")
+        # the same requests one at a time before the load: what this machine, with whatever
+        # else runs on it now, gives a single request (the loaded figures are read against it)
+        alone: list[float] = []
+        health_alone: list[float] = []
+        with httpx.Client(base_url=url, timeout=120.0,
+                          headers={"Authorization": f"Bearer {token}"}) as client:
+            for j in range(UNLOADED_REQUESTS):
+                t0 = time.perf_counter()
+                r = client.post(f"/api/v1/participants/{pid}/demonstrations",
+                                content=pool[j % len(pool)].model_dump_json(),
+                                headers={"Content-Type": "application/json"})
+                total = (time.perf_counter() - t0) * 1e3
+                alone.append(total - _timings(r.headers.get("server-timing", ""))
+                             .get("processing", np.nan))
+                t0 = time.perf_counter()
+                client.get("/healthz")
+                health_alone.append((time.perf_counter() - t0) * 1e3)
         results: list[tuple[float, float, int]] = []
         health: list[float] = []
         lock = threading.Lock()
@@ -99,8 +135,9 @@ def _run_load(settings: Settings, tokens: list[tuple[int, str]], pool: list, *,
                     r = client.post(f"/api/v1/participants/{pid}/demonstrations",
                                     content=body, headers={"Content-Type": "application/json"})
                     total = (time.perf_counter() - t0) * 1e3
-                    timing = r.headers.get("server-timing", "processing;dur=0")
-                    mine.append((total, float(timing.split("dur=")[-1]), r.status_code))
+                    timing = ", ".join(r.headers.get(h, "") for h in ("server-timing",
+                                                                       "navstudy-timing"))
+                    mine.append((total, _timings(timing), r.status_code))
             with lock:
                 results.extend(mine)
 
@@ -128,7 +165,15 @@ def _run_load(settings: Settings, tokens: list[tuple[int, str]], pool: list, *,
         proc.terminate()
         proc.wait(timeout=30)
     total = np.array([r[0] for r in results])
-    handler = np.array([r[1] for r in results])
+    timing = {k: np.array([r[1].get(k, np.nan) for r in results])
+              for k in ("processing", "handler", "app")}
+    handler = timing["processing"]
+    # where the rest of a request's time went (server side): before and after the route
+    # function (guard, routing, dependencies, thread pool hand-offs) and, in it, the lookup and
+    # the commit; outside the app: the socket, uvicorn and the client's own threads
+    parts = {"outside_app": total - timing["app"],
+             "app_around_handler": timing["app"] - timing["handler"],
+             "handler_excluding_processing": timing["handler"] - handler}
     return {"stroke_processes": processes, "requests": len(results),
             "errors": sum(1 for r in results if r[2] != 201), "wall_s": round(wall, 2),
             "requests_per_s": round(len(results) / wall, 1),
@@ -136,10 +181,20 @@ def _run_load(settings: Settings, tokens: list[tuple[int, str]], pool: list, *,
             "processing_ms": {"p50": _pct(handler, 50), "p99": _pct(handler, 99)},
             "latency_excluding_processing_ms": {"p50": _pct(total - handler, 50),
                                                 "p99": _pct(total - handler, 99)},
+            "unloaded_ms": {"requests": len(alone),
+                            "latency_excluding_processing_p50": _pct(alone, 50),
+                            "healthz_p50": _pct(health_alone, 50)},
+            "p99_over_unloaded": {
+                "latency_excluding_processing": _ratio(_pct(total - handler, 99),
+                                                       _pct(alone, 50)),
+                "healthz": _ratio(_pct(health, 99), _pct(health_alone, 50))},
+            "excluding_processing_parts_ms": {k: {"p50": _pct(v, 50), "p99": _pct(v, 99)}
+                                              for k, v in parts.items()},
             "healthz_ms": {"probes": len(health), "p50": _pct(health, 50),
                            "p99": _pct(health, 99)}}
 
 
+UNLOADED_REQUESTS = 10  # sequential strokes (and /healthz probes) before the load
 TARGET_P99_MS = 50.0  # issue 19 item 14: latency excluding processing, and /healthz
 
 

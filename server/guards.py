@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import json
 import re
+import time
 from collections.abc import Awaitable, Callable, MutableMapping
 from typing import Any
 
@@ -95,7 +96,7 @@ class RequestGuard:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
-        send = self._with_headers(scope, send)
+        send = self._with_headers(scope, send, time.perf_counter())
         path, method = scope["path"], scope["method"]
         headers = Headers(scope=scope)
         declared = headers.get("content-length")
@@ -155,12 +156,17 @@ class RequestGuard:
         return None if who is not None else INVALID_TOKEN
 
     @staticmethod
-    def _with_headers(scope: Scope, send: Send) -> Send:
+    def _with_headers(scope: Scope, send: Send, t_in: float) -> Send:
         api = scope["path"].startswith(API) or scope["path"] in ("/healthz", "/readyz")
 
         async def send_with_headers(message: Message) -> None:
             if message["type"] == "http.response.start":
                 raw = list(message.get("headers", []))
+                if any(k.lower() == b"navstudy-timing" for k, _ in raw):
+                    # a route that reports its parts' times: add the whole request's own
+                    app = f", app;dur={(time.perf_counter() - t_in) * 1e3:.2f}".encode()
+                    raw = [(k, v + app if k.lower() == b"navstudy-timing" else v)
+                           for k, v in raw]
                 have = {k.lower() for k, _ in raw}
                 extra = {b"x-content-type-options": b"nosniff",
                          b"x-frame-options": b"DENY",

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 from fastapi import Response
 
 from server.api.routing import resource_router
@@ -18,17 +20,28 @@ router = resource_router(tag="demonstrations")
 def submit_demo(participant_id: int, stroke: StrokeCreate, db: SessionDep, who: PrincipalDep,
                 settings: SettingsDep, response: Response, session_id: int | None = None):
     """Submit a drawn stroke; it is processed and stored, or rejected with the reason."""
+    t0 = time.perf_counter()
     owned(who, participant_id)
     timings: dict[str, float] = {}
+    participant = participants.get_participant(db, participant_id)
+    # Hand the database connection back before the stroke waits for the processing pool: the
+    # token lookup and this read had checked one out, and 24 participants waiting for the pool
+    # each held one, so later requests queued for seconds on the engine's 15 connections
+    # before their handler began (issue 19 item 14). Nothing is written yet; the rows loaded
+    # stay usable (expire_on_commit=False).
+    db.commit()
     try:
-        row = demos.submit_demo(db, participant=participants.get_participant(db, participant_id),
+        row = demos.submit_demo(db, participant=participant,
                                 stroke=stroke, session_id=session_id, actor=who.actor,
                                 processes=settings.stroke_processes, timings=timings)
     finally:
         # the stroke processing time with its wait for the pool, so that clients (and
         # `navstudy bench api`) can tell it apart from the rest of the request
         if "processing_ms" in timings:
+            handler = (time.perf_counter() - t0) * 1e3  # with the lookup and the commit
             response.headers["Server-Timing"] = f"processing;dur={timings['processing_ms']:.2f}"
+            # the rest, in Server-Timing's syntax, for `navstudy bench api`'s breakdown
+            response.headers["Navstudy-Timing"] = f"handler;dur={handler:.2f}"
     return row
 
 

@@ -193,3 +193,8 @@ def bench_api(
               f"{run['requests_per_s']} req/s; latency p50 {run['latency_ms']['p50']} ms, p99 "
               f"{run['latency_ms']['p99']} ms; excluding processing p50 {ex['p50']} ms, p99 "
               f"{ex['p99']} ms; /healthz p50 {hz['p50']} ms, p99 {hz['p99']} ms")
+        alone, ratio = run["unloaded_ms"], run["p99_over_unloaded"]
+        print(f"    one request alone first: excluding processing "
+              f"{alone['latency_excluding_processing_p50']} ms, /healthz "
+              f"{alone['healthz_p50']} ms; p99 under load / alone: "
+              f"{ratio['latency_excluding_processing']}x, /healthz {ratio['healthz']}x")
