@@ -10,10 +10,19 @@ CSV media type of the exports, so a client generated from ``/openapi.json`` (and
 
 from __future__ import annotations
 
+import ast
+import inspect
+import textwrap
+import types
+from collections.abc import Callable
+from functools import cache
 from typing import Any
 
 from fastapi import FastAPI
 from fastapi.openapi.utils import get_openapi
+from fastapi.routing import iter_route_contexts
+
+from server import errors
 
 ERROR = {"$ref": "#/components/schemas/ErrorPublic"}
 VALIDATION_ERROR = {"$ref": "#/components/schemas/ValidationErrorPublic"}
@@ -59,28 +68,87 @@ DESCRIPTIONS = {
     "503": "the server cannot store anything now: the database is read-only, full, deleted "
            "or replaced; detail says which",
 }
-# GET routes whose answer depends on a record's state (evaluation not prepared, files missing)
-_STATEFUL_GETS = ("/evaluation", "/policies/", "/analysis", "/exports")
+_ERROR_CLASSES = {name: cls.status_code for name, cls in vars(errors).items()
+                  if isinstance(cls, type) and issubclass(cls, errors.AppError)
+                  and cls is not errors.AppError}
 
 
-def _statuses(method: str, path: str, op: dict[str, Any]) -> list[str]:
+@cache
+def raised_statuses(fn: Callable[..., Any], depth: int = 0) -> frozenset[int]:
+    """The statuses of the :mod:`server.errors` errors that ``fn``'s code raises, itself or
+    through the navstudy functions it calls by name (``svc.func(...)``, ``func(...)``), up to
+    five calls deep: what a route's code can answer, read from the code rather than declared.
+
+    It reads source, so a call through a variable or an object's method is not followed; the
+    rules of :func:`_statuses` cover what every route shares (auth, validation, the database).
+    """
+    fn = inspect.unwrap(fn)
+    if depth > 5 or not getattr(fn, "__module__", "").startswith("server"):
+        return frozenset()
+    try:
+        tree = ast.parse(textwrap.dedent(inspect.getsource(fn)))
+    except (OSError, TypeError, SyntaxError):
+        return frozenset()
+    names = getattr(fn, "__globals__", {})
+    out: set[int] = set()
+    for node in ast.walk(tree):
+        if not isinstance(node, ast.Call):
+            continue
+        f, target, name = node.func, None, None
+        if isinstance(f, ast.Name):
+            name, target = f.id, names.get(f.id)
+        elif isinstance(f, ast.Attribute) and isinstance(f.value, ast.Name):
+            module = names.get(f.value.id)
+            if isinstance(module, types.ModuleType):
+                name, target = f.attr, getattr(module, f.attr, None)
+        if name in _ERROR_CLASSES:
+            out.add(_ERROR_CLASSES[name])
+        elif isinstance(target, type) and issubclass(target, errors.AppError):
+            out.add(target.status_code)  # a service's own error class
+        elif name == "AppError" and len(node.args) > 1 and isinstance(node.args[1],
+                                                                      ast.Constant):
+            out.add(int(node.args[1].value))
+        elif callable(target) and not isinstance(target, type) and target is not fn:
+            out |= raised_statuses(target, depth + 1)
+    return frozenset(out)
+
+
+def route_statuses(app: FastAPI) -> dict[tuple[str, str], frozenset[int]]:
+    """``{(method, path): statuses}`` that each route's endpoint and its dependencies raise."""
+    out: dict[tuple[str, str], frozenset[int]] = {}
+    for ctx in iter_route_contexts(app.routes):
+        dependant = getattr(ctx.original_route, "dependant", None)
+        if dependant is None or ctx.endpoint is None:
+            continue
+        found = set(raised_statuses(ctx.endpoint))
+        stack = list(dependant.dependencies)
+        while stack:
+            dep = stack.pop()
+            if dep.call is not None:
+                found |= raised_statuses(dep.call)
+            stack += dep.dependencies
+        for method in ctx.methods or ():
+            out[(method.lower(), ctx.path_format)] = frozenset(found)
+    return out
+
+
+def _statuses(method: str, path: str, op: dict[str, Any],
+              raised: frozenset[int] = frozenset()) -> list[str]:
+    """What the operation can answer besides success: the rules every route shares, and what
+    its own code raises (``raised``; 409 only from there: a conflict is a route's own rule)."""
     secured = bool(op.get("security"))
-    writes = method in ("post", "put", "patch", "delete")
-    out = ["503"]
-    if secured or writes:
-        out += ["401"] if secured else []
-        out += ["403"] if secured else []
+    out = ["503"] + [str(s) for s in raised]
+    if secured:
+        out += ["401", "403"]
     if "{" in path or secured:
         out.append("404")
-    if writes or any(part in path for part in _STATEFUL_GETS):
-        out.append("409")
     if "requestBody" in op:
         out += ["400", "413"]
     if op.get("parameters") or "requestBody" in op:
         out.append("422")
     if path.endswith("/auth/login"):
         out += ["401", "429"]
-    return sorted(set(out))
+    return sorted(set(out) & set(DESCRIPTIONS))
 
 
 def _error_response(status: str) -> dict[str, Any]:
@@ -94,8 +162,10 @@ def _error_response(status: str) -> dict[str, Any]:
     return response
 
 
-def complete(schema: dict[str, Any]) -> dict[str, Any]:
-    """Add the error responses, error schemas and CSV media types to a generated document."""
+def complete(schema: dict[str, Any],
+             raised: dict[tuple[str, str], frozenset[int]] | None = None) -> dict[str, Any]:
+    """Add the error responses, error schemas and CSV media types to a generated document
+    (``raised``: :func:`route_statuses` of its app)."""
     components = schema.setdefault("components", {}).setdefault("schemas", {})
     components.update(SCHEMAS)
     for name in ("HTTPValidationError", "ValidationError"):
@@ -105,7 +175,8 @@ def complete(schema: dict[str, Any]) -> dict[str, Any]:
             if not isinstance(op, dict) or "responses" not in op:
                 continue
             responses = op["responses"]
-            for status in _statuses(method, path, op):
+            for status in _statuses(method, path, op, (raised or {}).get((method, path),
+                                                                         frozenset())):
                 documented = responses.get(status, {})
                 merged = _error_response(status)
                 if documented.get("description") and status not in ("422",):
@@ -129,7 +200,7 @@ def document_errors(app: FastAPI) -> None:
         if app.openapi_schema is None:
             app.openapi_schema = complete(get_openapi(
                 title=app.title, version=app.version, description=app.description,
-                routes=app.routes, tags=app.openapi_tags))
+                routes=app.routes, tags=app.openapi_tags), route_statuses(app))
         return app.openapi_schema
 
     app.openapi = openapi  # type: ignore[method-assign]

@@ -18,6 +18,7 @@ from pydantic import (
     StrictBool,
     StrictFloat,
     StrictInt,
+    WithJsonSchema,
     field_validator,
 )
 
@@ -30,6 +31,7 @@ from study.protocol import (
     DEMOS_PER_SCENARIO_MAX,
     DEMOS_PER_SCENARIO_MIN,
 )
+from study.questionnaires import LIKERT
 
 
 class _In(BaseModel):
@@ -79,8 +81,11 @@ class StudyPublic(_Out):
 
 
 class ParticipantCreate(_In):
+    # the pattern is documented here and checked by the service (services.participants.CODE_RE),
+    # which says what a code may be in its own words
     code: str | None = Field(default=None, max_length=32,
-                             description="pseudonym such as P07; generated when omitted")
+                             description="pseudonym such as P07; generated when omitted",
+                             json_schema_extra={"pattern": "^[A-Za-z0-9_-]{1,32}$"})
 
 
 class ParticipantCreated(BaseModel):
@@ -251,7 +256,11 @@ class SurveyCreate(_In):
     session_id: int | None = None
     condition: Condition | None = Field(default=None, description="for per-condition "
                                         "questionnaires: the controller just watched")
-    answers: dict[str, StrictInt] = Field(description="item id -> score 1-5 (integers only)")
+    # the 1-5 range is documented here and checked by the survey service (its message names
+    # the item and the score)
+    answers: dict[str, Annotated[StrictInt, WithJsonSchema(
+        {"type": "integer", "minimum": min(LIKERT), "maximum": max(LIKERT)})]] = Field(
+        description="item id -> score 1-5 (integers only)")
 
     @field_validator("condition", mode="before")
     @classmethod

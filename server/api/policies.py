@@ -52,7 +52,16 @@ def get_policy(policy_id: int, db: SessionDep, settings: SettingsDep, who: Princ
                           training.get_policy(db, policy_id, participant_id=who.scope))
 
 
-@router.get("/policies/{policy_id}/files/{name}", response_class=FileResponse)
+# each file's media type, said (a guess from the name made policy.ts an MPEG stream)
+FILE_TYPES = {"onnx": "application/octet-stream", "torchscript": "application/octet-stream",
+              "config": "application/json", "plot": "image/png", "metrics": "text/csv"}
+
+
+@router.get("/policies/{policy_id}/files/{name}", response_class=FileResponse,
+            responses={200: {"description": "the file (onnx, torchscript: binary; config: "
+                                            "JSON; plot: PNG; metrics: CSV)",
+                             "content": {t: {"schema": {"type": "string", "format": "binary"}}
+                                         for t in sorted(set(FILE_TYPES.values()))}}})
 def get_policy_file(policy_id: int, name: PolicyFile,
                     db: SessionDep, settings: SettingsDep, who: PrincipalDep):
     """Download one of a policy's files."""
@@ -60,4 +69,5 @@ def get_policy_file(policy_id: int, name: PolicyFile,
     path = training.policy_files(settings, p).get(name)
     if path is None:
         raise NotFound(f"policy {policy_id} has no {name} file")
-    return FileResponse(path, filename=f"policy_{policy_id}_{path.name}")
+    return FileResponse(path, filename=f"policy_{policy_id}_{path.name}",
+                        media_type=FILE_TYPES[name])
