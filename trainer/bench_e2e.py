@@ -54,7 +54,8 @@ def bench_end_to_end(*, preset_name: str = "fast", epochs: int = 4, seed: int = 
     full_update = per_epoch["update"] * full.epochs
     return {
         "preset": preset_name, "epochs": epochs, "preset_epochs": full.epochs, "seed": seed,
-        "layout": layout, "persona": persona, "threads": threads, "precision": config.precision,
+        "layout": layout, "persona": persona, "threads": threads,
+        "precision": trainer.config.precision, "precision_note": trainer.precision_note,
         "updates": updates, "wall_s": round(wall, 2),
         "update_only_updates_per_s": round(updates / phases["update"], 1),
         "end_to_end_updates_per_s": round(updates / wall, 1),

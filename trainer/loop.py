@@ -15,6 +15,7 @@ share: the update count and the schedule.
 
 from __future__ import annotations
 
+import logging
 import random
 import time
 from collections.abc import Sequence
@@ -30,6 +31,7 @@ from sim.sensing import obs_dim
 from trainer.buffers import stack_batches
 from trainer.config import TrainConfig
 from trainer.learner import Learner, make_learner
+from trainer.precision import resolve as resolve_precision
 from trainer.run import (
     CHECKPOINT,
     METRICS_CSV,
@@ -44,6 +46,7 @@ __all__ = ["CHECKPOINT", "METRICS_CSV", "EpochMetrics", "ProgressCallback", "Run
            "TrainResult", "Trainer", "buffer_rows", "seed_everything"]
 
 
+log = logging.getLogger("navstudy.trainer")
 PHASES = ("start", "interaction", "sample", "update", "evaluation", "after_epoch")
 
 
@@ -86,11 +89,19 @@ class Trainer:
         else:
             specs = list(demos)
         _check_together(config, specs)
-        self.config = config
-        if config.threads > 0:
+        if config.threads > 0:  # before the precision probe, which times this thread count
             torch.set_num_threads(config.threads)
+        layout = get_layout(specs[0].demos.layout)
+        # precision=auto becomes fp32 or bf16 here, before anything is built or saved, so
+        # every run's config, checkpoint and policy name the precision trained in
+        config, self.precision_note = resolve_precision(
+            config, obs_dim(layout), len(specs),
+            checkpoints=[Path(s.out_dir) / CHECKPOINT for s in specs if s.out_dir is not None])
+        if self.precision_note.startswith("precision auto"):
+            log.info("%s", self.precision_note)
+        self.config = config
         seed_everything(specs[0].seed)
-        self.layout = get_layout(specs[0].demos.layout)
+        self.layout = layout
         self.obs_dim = obs_dim(self.layout)
         for spec in specs:
             have = spec.demos.transitions.obs.shape[1]
