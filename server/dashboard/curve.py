@@ -29,8 +29,12 @@ def _panel(x0: float, title: str, series, rows: list[dict], total: int,
         lo, hi = lo - 0.5, hi + 0.5
     iw, ih = W - PAD_L - PAD_R, H - PAD_T - PAD_B
 
+    # the x axis spans the epochs so far (the progress bar shows how many remain), so the
+    # first few epochs of a long run are readable
+    span = max(max(epochs, default=1), 2)
+
     def px(epoch: float) -> float:
-        return x0 + PAD_L + iw * (epoch / max(total, 1))
+        return x0 + PAD_L + iw * (epoch / span)
 
     def py(v: float) -> float:
         return PAD_T + ih * (1 - (v - lo) / (hi - lo))
@@ -44,7 +48,7 @@ def _panel(x0: float, title: str, series, rows: list[dict], total: int,
            f'{lo:.3g}</text>',
            f'<text x="{x0 + PAD_L}" y="{H - 12}" font-size="9">0</text>',
            f'<text x="{x0 + W - PAD_R}" y="{H - 12}" font-size="9" text-anchor="end">epoch '
-           f'{total}</text>']
+           f'{span} of {total}</text>']
     for k, (key, label, color) in enumerate(series):
         pts = [(px(e), py(v)) for e, r in zip(epochs, rows, strict=True)
                if (v := _num(r.get(key))) is not None]

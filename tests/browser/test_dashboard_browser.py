@@ -33,6 +33,7 @@ class Stack:
     base: str
     api: httpx.Client
     exp: dict[str, str]
+    settings: object = None  # the served app's (its database is this process's to read)
 
     def participant(self, study_id: int, code: str | None = None) -> dict:
         r = self.api.post(f"/studies/{study_id}/participants",
@@ -77,7 +78,7 @@ def stack(tmp_path_factory) -> Iterator[Stack]:
         with httpx.Client(base_url=f"{base}/api/v1", timeout=60) as api:
             r = api.post("/auth/login", json={"username": "alice", "password": PASSWORD})
             assert r.status_code == 200, r.text
-            yield Stack(base, api, {"Authorization": f"Bearer {r.json()['token']}"})
+            yield Stack(base, api, {"Authorization": f"Bearer {r.json()['token']}"}, settings)
     finally:
         worker.stop()
         server.should_exit = True
@@ -178,21 +179,44 @@ def trained(stack) -> dict:
     return p
 
 
-def test_training_progress_advances_without_a_reload_then_cancel(page, stack, trained) -> None:
+def test_training_with_overrides_progress_and_curve_advance_then_cancel(page, stack,
+                                                                      trained) -> None:
+    """Started from the dashboard's form with field overrides (a wrong one first: the REST
+    API's message); its progress bar and live curve advance without a reload; then cancel."""
     slow = {**TINY, "epochs": 60, "steps_per_epoch": 400}
-    r = stack.api.post(f"/participants/{trained['id']}/training-jobs",
-                       json={"layout": "room", "overrides": slow}, headers=stack.exp)
-    assert r.status_code == 202, r.text
-    job = r.json()["id"]
     sign_in(page)
     page.goto(f"/participants/{trained['id']}")
     page.evaluate("window.__same_document = true")  # gone if the page reloads
+    page.get_by_label("Layout", exact=True).select_option("room")
+    page.locator("summary", has_text="Override individual fields").click()
+    page.get_by_label("Epochs", exact=True).fill("0")
+    page.get_by_role("button", name="Start training").click()
+    err = page.locator("#train-error")
+    err.wait_for()
+    assert err.inner_text() == "overrides: epochs must be positive, got 0"
+    page.get_by_label("Epochs", exact=True).fill(str(slow["epochs"]))  # the form kept its values
+    page.get_by_label("Interactions per epoch").fill(str(slow["steps_per_epoch"]))
+    page.get_by_label("Other fields, one per line: name = value").fill("\n".join(
+        f"{k} = {json.dumps(v)}" for k, v in slow.items()
+        if k not in ("epochs", "steps_per_epoch")))
+    page.get_by_role("button", name="Start training").click()
+    queued = page.get_by_role("status").filter(has_text="queued")
+    queued.wait_for()
+    job = int(re.search(r"Training job (\d+) queued", queued.inner_text()).group(1))
+    assert stack.api.get(f"/training-jobs/{job}", headers=stack.exp).json()["progress"][
+        "total"] == slow["epochs"]
     bar = page.get_by_label(f"training job {job} progress")
     bar.wait_for(timeout=120_000)
-    first = int(bar.get_attribute("value"))
+    curve = page.locator(f"#curve-{job} svg.curve")
+    curve.wait_for(timeout=120_000)
+    first = int(curve.get_attribute("data-epochs"))
     page.wait_for_function(
         f"""() => {{ const b = document.querySelector('[aria-label="training job {job} progress"]');
-                   return b && Number(b.value) >= {first + 2}; }}""", timeout=120_000)
+                   const c = document.querySelector('#curve-{job} svg.curve');
+                   return b && c && Number(b.value) >= {first + 2}
+                          && Number(c.dataset.epochs) >= {first + 2}; }}""", timeout=120_000)
+    points = curve.locator("polyline[data-series=success_rate]").get_attribute("data-points")
+    assert int(points) >= first + 2  # one point per epoch row
     assert page.evaluate("window.__same_document") is True
     assert "ETA" in page.locator(f"#job-{job}").inner_text()
     page.locator("#train-h").scroll_into_view_if_needed()
@@ -217,6 +241,45 @@ def test_participant_page_shows_the_demo_plots(page, trained) -> None:
     shot(page, "dashboard_08_participant_demo_plots")
 
 
+def test_replay_a_demo_from_the_keyboard(page, trained) -> None:
+    sign_in(page)
+    page.goto(f"/participants/{trained['id']}")
+    button = page.get_by_role("button", name=re.compile(r"^Replay demo \d+$")).first
+    demo = int(button.inner_text().rsplit(" ", 1)[1])
+    button.focus()
+    page.keyboard.press("Enter")
+    fig = page.locator(f"#replay-{demo}")
+    fig.wait_for()
+    n = len(json.loads(fig.get_attribute("data-frames")))
+    start = page.locator(f"#replay-{demo} circle.robot").get_attribute("cx")
+    page.get_by_label("Speed", exact=True).first.select_option("4")
+    play = page.get_by_role("button", name=f"Play replay of demo {demo}")
+    play.focus()
+    page.keyboard.press("Space")
+    page.wait_for_function(f"() => Number(document.querySelector('#replay-{demo}').dataset"
+                           f".frame) >= {n // 2}")
+    page.get_by_role("button", name=f"Pause replay of demo {demo}").press("Enter")
+    assert fig.get_attribute("data-state") == "paused"
+    assert page.locator(f"#replay-{demo} circle.robot").get_attribute("cx") != start
+    trail = page.locator(f"#replay-{demo} polyline.trail").get_attribute("points").split()
+    assert len(trail) == int(fig.get_attribute("data-frame")) + 1 >= n // 2
+    img = page.locator(f"#replay-{demo} .replay-stage img").bounding_box()
+    overlay = page.locator(f"#replay-{demo} svg.replay-overlay").bounding_box()
+    assert img == overlay  # the moving robot is drawn on the plot's own pixels
+    fig.scroll_into_view_if_needed()
+    shot(page, "dashboard_13_demo_replay")
+    pos = page.get_by_label("Position", exact=True).first
+    pos.focus()
+    page.keyboard.press("End")  # the slider moves the robot to the end, from the keyboard
+    assert fig.get_attribute("data-frame") == str(n - 1)
+    page.keyboard.press("Home")
+    assert fig.get_attribute("data-frame") == "0"
+    play.press("Enter")
+    page.wait_for_function(f"() => document.querySelector('#replay-{demo}').dataset.state"
+                           " === 'ended'", timeout=120_000)
+    assert fig.get_attribute("data-frame") == str(n - 1)
+
+
 def test_withdraw_needs_the_code_and_says_what_was_deleted(page, stack, trained) -> None:
     sign_in(page)
     page.goto(f"/participants/{trained['id']}")
@@ -234,6 +297,77 @@ def test_withdraw_needs_the_code_and_says_what_was_deleted(page, stack, trained)
     shot(page, "dashboard_09_withdrawn")
     r = stack.api.get(f"/participants/{trained['id']}", headers=stack.exp)
     assert r.status_code == 404
+
+
+def _session(stack, participant_id: int, answers: tuple[int, int, int], upto: int) -> None:
+    """The participant watches and rates, through the evaluation service as the scene does."""
+    from server.db import session_scope
+    from server.models.evaluation import Evaluation
+    from server.services import evaluation
+    from study.questionnaires import EVALUATION, PERSONALISATION_IMPORTANCE
+
+    with session_scope(stack.settings.db_url) as db:
+        ev = db.query(Evaluation).filter_by(participant_id=participant_id).one()
+        evaluation.start_session(db, ev=ev)
+        plan = evaluation.plan_of(ev)
+        while ev.cursor < min(upto, len(plan.steps)):
+            step = plan.steps[ev.cursor]
+            if step.kind == "episode":
+                evaluation.record_view(db, ev=ev, view="eye",
+                                       episode=evaluation.episode_for(db, ev, step))
+                evaluation.advance(db, ev=ev, at=ev.cursor)
+            else:
+                q = EVALUATION if step.kind == "survey" else PERSONALISATION_IMPORTANCE
+                evaluation.submit_rating(db, ev=ev, at=ev.cursor, answers=dict(zip(
+                    [i.id for i in q.items], answers, strict=True)))
+
+
+def test_evaluation_section_prepare_open_follow_and_real_robot(page, stack) -> None:
+    from tests.fixtures.evaluation_policies import install
+
+    sid = stack.api.post("/studies", json={"name": "Evaluation study"},
+                         headers=stack.exp).json()["id"]
+    p = stack.participant(sid)
+    install(stack.settings, p["id"], preset="paper")  # real tiny policies, one per layout
+    sign_in(page)
+    page.goto(f"/studies/{sid}")
+    page.get_by_role("button", name=f"Prepare the evaluation of {p['code']}").click()
+    row = page.locator(f"#row-{p['code']}")
+    row.filter(has_text="ready · 24 episodes").wait_for(timeout=300_000)  # the worker's task
+    page.get_by_role("button", name=f"Open the evaluation session of {p['code']}").click()
+    row.filter(has_text="open · watched 0 of 24 episodes").wait_for()
+    shot(page, "dashboard_14_evaluation_grid")
+    page.goto(f"/participants/{p['id']}")
+    page.evaluate("window.__same_document = true")
+    section = page.locator("#evaluation")
+    section.scroll_into_view_if_needed()
+    assert "Session open" in section.inner_text()
+    _session(stack, p["id"], (4, 2, 5), upto=9 + 3)  # condition 1 rated, 3 of condition 2
+    section.filter(has_text="watched 11 of 24 episodes · rated 8 of 24").wait_for()
+    text = section.inner_text()
+    assert "blinded until" in text and not re.search(r"\b(Ours|DWA|SC|collision|success)\b",
+                                                     text)
+    assert page.evaluate("window.__same_document") is True  # polled, not reloaded
+    page.locator("#eval-h").scroll_into_view_if_needed()
+    shot(page, "dashboard_15_evaluation_blinded")
+    _session(stack, p["id"], (3, 3, 3), upto=10 ** 6)
+    page.locator("#eval-status strong", has_text=re.compile("^Finished$")).wait_for()
+    assert re.search(r"Robot [ABC] = Ours", section.inner_text())
+    page.locator("#eval-h").scroll_into_view_if_needed()
+    shot(page, "dashboard_16_evaluation_finished")
+    # the real-robot run: marked done, then the answers entered from the keyboard
+    rr = page.locator("#real-robot")
+    page.get_by_role("button", name="Mark the real-robot run done").click()
+    rr.filter(has_text="marked by").wait_for()
+    for item, score in zip(("q1_comfort", "q2_preference_reflected", "q3_natural_transition"),
+                           (4, 5, 3), strict=True):
+        rr.locator(f'input[name="{item}"][value="{score}"]').check()
+    page.get_by_role("button", name=f"Save {p['code']}'s real-robot answers").press("Enter")
+    rr.filter(has_text="behalf").wait_for()
+    rr.scroll_into_view_if_needed()
+    shot(page, "dashboard_17_real_robot")
+    r = stack.api.get(f"/participants/{p['id']}/evaluation", headers=stack.exp).json()
+    assert r["finished"] and r["steps_done"] == r["steps_total"]
 
 
 @pytest.fixture(scope="module")
