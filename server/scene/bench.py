@@ -42,6 +42,14 @@ FLAGS = ["--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader", "--disa
 VIEWPORT = {"width": 1280, "height": 800}
 PROMISE_S = 20 * 60  # the consent text: "about 20-30 minutes"
 HAND_SPEED = 1.0  # m/s of the pointer on the floor while drawing
+DISMISS_WEBGL_NOTICE = """() => {
+  const t = [...document.querySelectorAll("*")].find((e) => e.childElementCount === 0 &&
+      e.textContent.includes("Software WebGL rendering detected"));
+  let n = t;
+  while (n && !n.querySelector("button")) { n = n.parentElement; }
+  if (n) { n.querySelector("button").click(); }
+  return Boolean(n);
+}"""
 MAX_TRIES = 5  # strokes drawn for one demo before the bench gives up (all rejected)
 
 
@@ -198,6 +206,9 @@ def _session(page, scene, pid: int, url: str, per_pair: int,
     _wait(lambda: any(s.state == "drawing" for s in scene.session_of(pid)), what="drawing")
     page.get_by_role("button", name="Watch replay").wait_for(timeout=60_000)
     drawable_s = time.monotonic() - t0
+    # Software WebGL (this machine) puts a notice over the top-left of the scene, where some
+    # robot starts lie; a participant's browser with a GPU shows none. Close it.
+    page.evaluate(DISMISS_WEBGL_NOTICE)
     (session,) = scene.session_of(pid)
     camera = _Camera()
     camera.watch(session.client)

@@ -254,8 +254,9 @@ class DemoSession:
     def _set_view(self, name: str) -> None:
         if self.stage is None:
             return
-        self.view = name
+        # the pose first, then the name: whoever sees the new name finds its pose
         self.camera_pose = views.apply(self.client, self.stage, name)
+        self.view = name
         self.stage.see_through(self.camera_pose.position if name == "overview" else None)
         if self.panel is not None:
             self.panel.view.label = f"View: {VIEWS[name]}"  # the active one, marked

@@ -24,8 +24,10 @@ from server.db import session_scope
 from server.migrate import upgrade
 from server.models import Participant, SurveyResponse
 from server.models.evaluation import Evaluation, EvaluationRating
+from server.scene.screens import likert_labels
 from server.services import evaluation, participants, studies
 from server.settings import Settings
+from study.questionnaires import ANCHORS
 from tests.browser.conftest import open_scene, shot, wait_for
 from tests.fixtures.evaluation_policies import install
 from tests.server._procs import Proc, free_port
@@ -136,6 +138,11 @@ def test_a_whole_blinded_evaluation_session_with_reload_and_kill(prepared, brows
         page.on("websocket", lambda ws: ws.on("framereceived", frames.append))
         started = time.monotonic()
         open_scene(page, url, button="Start")
+        # the invite token leaves the address bar: the tab holds a session key instead
+        wait_for(lambda: "websocket=" not in page.url, what="the link gone from the address bar")
+        assert token not in page.url and token not in page.inner_text("body")
+        saved = page.evaluate("sessionStorage.getItem('navstudy-ws')")
+        assert "/s/" in saved and token not in saved
         shot(page, "eval_01_intro")
         texts.append(page.inner_text("body"))
         page.get_by_role("button", name="Start").click()
@@ -164,8 +171,9 @@ def test_a_whole_blinded_evaluation_session_with_reload_and_kill(prepared, brows
             submit = page.get_by_role("button", name="Submit answers")
             submit.wait_for(timeout=30_000)
             texts.append(page.inner_text("body"))
+            names = likert_labels(ANCHORS)  # the anchor words on the buttons
             for i, score in enumerate(scores):
-                page.get_by_role("button", name=str(score), exact=True).nth(i).click()
+                page.get_by_role("button", name=names[score - 1], exact=True).nth(i).click()
                 page.get_by_text(f"Your answer: {score}").first.wait_for(timeout=15_000)
             wait_for(submit.is_enabled, what="the submit button")
             submit.click()
@@ -186,9 +194,10 @@ def test_a_whole_blinded_evaluation_session_with_reload_and_kill(prepared, brows
             at += 1
         page.get_by_text("situation 3 of 8").first.wait_for(timeout=30_000)
         shot(page, "eval_03_condition2")
-        # a reload resumes at the same episode
+        # a reload of the tab resumes at the same episode, through its session key
         page.reload()
-        open_scene(page, url, button="Continue")
+        page.get_by_role("button", name="Continue").wait_for(timeout=30_000)
+        assert "websocket=" not in page.url
         page.get_by_role("button", name="Continue").click()
         page.get_by_text("situation 3 of 8").first.wait_for(timeout=30_000)
         assert cursor(settings, pid) == at == 11

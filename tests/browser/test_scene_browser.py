@@ -12,10 +12,12 @@ import numpy as np
 import pytest
 import viser
 
-from demos.personas import persona_strokes
 from demos.stroke import Stroke
 from server.db import session_scope
+from server.scene.bench import hurried_strokes
+from server.scene.screens import likert_labels
 from server.services import demos, participants, surveys
+from study.questionnaires import DEMO_INTERFACE
 from tests.browser.conftest import (
     VIEWPORT,
     Env,
@@ -197,21 +199,25 @@ def test_two_participants_do_not_see_each_other(env: Env, browser) -> None:
 
 
 @functools.cache
-def _persona_strokes() -> dict[tuple[str, int], list[Stroke]]:
-    out: dict[tuple[str, int], list[Stroke]] = {}
-    for layout in ("corridor", "room"):
-        for st in persona_strokes("front-curve", layout):
-            out.setdefault((st.layout, st.scenario), []).append(st)
-    return out
+def all_pairs_strokes() -> dict[tuple[str, int], list[Stroke]]:
+    """Three accepted strokes for every pair (swerves around the person, found by processing:
+    they follow any change of a layout's pairs)."""
+    return {pair: [Stroke(layout=pair[0], scenario=pair[1], points=pts.tolist(), view="top")
+                   for pts in found] for pair, found in hurried_strokes().items()}
+
+
+def seed_all_demos(env: Env, pid: int) -> None:
+    """Every pair's three kept demos, as if drawn already."""
+    with session_scope(env.settings.db_url) as db:
+        p = participants.get_participant(db, pid)
+        for strokes in all_pairs_strokes().values():
+            for st in strokes[:3]:
+                demos.submit_demo(db, participant=p, stroke=st)
 
 
 def test_questionnaire_answers_reach_the_survey_export(env: Env, context) -> None:
     study_id, pid, url = env.participant()
-    with session_scope(env.settings.db_url) as db:  # all 8 pairs x 3 kept demos already
-        p = participants.get_participant(db, pid)
-        for strokes in _persona_strokes().values():
-            for st in strokes[:3]:
-                demos.submit_demo(db, participant=p, stroke=st)
+    seed_all_demos(env, pid)  # all 8 pairs x 3 kept demos already
     page = context.new_page()
     open_scene(page, url, button="I agree")
     page.get_by_role("button", name="I agree").click()
@@ -220,8 +226,13 @@ def test_questionnaire_answers_reach_the_survey_export(env: Env, context) -> Non
     page.get_by_role("button", name="Submit answers").wait_for(timeout=15_000)
     shot(page, "05_questionnaire")
     submit = page.get_by_role("button", name="Submit answers")
+    # every button says what it means, from "1 strongly disagree" to "5 strongly agree"
+    names = likert_labels(DEMO_INTERFACE.items[0].anchors)
+    assert names[0] == "1 strongly disagree" and names[-1] == "5 strongly agree"
+    for name in names:
+        assert page.get_by_role("button", name=name, exact=True).count() == 3  # one per item
     for i, score in enumerate((4, 5, 2)):  # one button group per item, in order
-        page.get_by_role("button", name=str(score), exact=True).nth(i).click()
+        page.get_by_role("button", name=names[score - 1], exact=True).nth(i).click()
         label(page, f"Your answer: {score}")
     wait_for(submit.is_enabled, what="the submit button")
     submit.click()

@@ -1,19 +1,27 @@
 """The participant page itself in a real browser: viser's developer panel is absent, the invite
-token leaves the address bar once connected (a session key resumes a reload), and the sample
-study's fresh participant gets from the printed link to the drawing screen."""
+token leaves the address bar once connected (a session key resumes a reload), the sample
+study's fresh participant gets from the printed link to the drawing screen, every camera preset
+frames the whole floor at 1280x800 (pixels), an expired invite is refused, and the study's own
+consent text and questionnaire choice are what the participant gets."""
 
 from __future__ import annotations
+
+from datetime import timedelta
 
 import numpy as np
 
 from server import sample
 from server.db import session_scope
+from server.models import Participant, Study
+from server.models.core import utcnow
+from server.scene.bench import DISMISS_WEBGL_NOTICE
 from server.scene.scene_math import hex_rgb
 from server.scene.stage import GOAL_COLOR
-from server.services import participants, studies
+from server.services import accounts, membership, participants, studies, surveys
 from server.services.participants import invite_url
 from sim.robot import ROBOT_HEIGHT
 from tests.browser.conftest import Env, open_scene, settle_camera, shot, wait_for, watch_camera
+from tests.browser.test_scene_browser import seed_all_demos
 
 
 def test_no_developer_panel_and_no_token_in_the_address_bar(env: Env, context) -> None:
@@ -59,6 +67,7 @@ def test_the_sample_studys_fresh_participant_reaches_the_drawing_screen(env: Env
 
 # -- framing at 1280x800: the whole floor, robot, person and goal left of the panel ------------
 WIDE = {"width": 1280, "height": 800}
+
 
 
 def _pixel(session, xyz) -> tuple[float, float]:
@@ -114,13 +123,19 @@ def test_every_preset_frames_the_whole_floor_robot_person_and_goal(env: Env, bro
             open_scene(page, url, button="Start")
             page.get_by_role("button", name="Start").click()
             s = env.session(pid, "drawing")
+            # the test browser's "Software WebGL rendering detected" notice (a participant's
+            # browser with a GPU has none) covers the top-left: close it
+            assert page.evaluate(DISMISS_WEBGL_NOTICE)
+            page.get_by_text("Software WebGL rendering detected").wait_for(state="hidden")
             layout, sc = s.stage.layout, s.stage.scenario
             x0, y0, x1, y1 = layout.bounds
-            for view, button in (("overview", "Overview"), ("top", "Top-down")):
+            # top-down first: the session starts in the overview, and a camera that does not
+            # move reports nothing to wait on
+            for view, button in (("top", "Top-down"), ("overview", "Overview")):
                 watch_camera(s)
                 page.get_by_role("button", name=button).click()
                 wait_for(lambda view=view, s=s: s.view == view, what=f"the {view} view")
-                settle_camera(s)
+                settle_camera(s, timeout=60)
                 # the panel's mark of the view arrives after the camera; then two painted
                 # frames, so the screenshot shows the scene at the new camera
                 page.get_by_text(f"View: {button}").first.wait_for(timeout=15_000)
@@ -151,3 +166,51 @@ def test_every_preset_frames_the_whole_floor_robot_person_and_goal(env: Env, bro
             page.close()
     finally:
         ctx.close()
+
+
+def test_an_expired_invite_and_its_session_key_show_the_invalid_link_screen(
+        env: Env, context) -> None:
+    study_id, pid, url = env.participant()
+    key = env.scene.keys.issue(pid)  # as if the tab had been identified before
+    with session_scope(env.settings.db_url) as db:  # the study's invites live 1 day
+        accounts.set_invite_lifetime(db, study=db.get(Study, study_id), days=1.0, actor="test")
+        db.get(Participant, pid).created_at = utcnow() - timedelta(days=1, minutes=1)
+        db.commit()
+    page = context.new_page()
+    open_scene(page, url, text="This link is no longer valid")
+    shot(page, "16_expired_invite")
+    assert page.get_by_role("button", name="I agree").count() == 0
+    base = env.settings.scene_url
+    page.goto(f"{base}/?websocket={base.replace('http', 'ws')}/s/{key}")
+    page.get_by_text("This link is no longer valid").first.wait_for(timeout=30_000)
+    assert page.get_by_role("button", name="I agree").count() == 0
+    with session_scope(env.settings.db_url) as db:
+        assert db.get(Participant, pid).consent_at is None  # nothing was recorded
+
+
+def test_the_studys_consent_text_and_questionnaire_choice(env: Env, context) -> None:
+    with session_scope(env.settings.db_url) as db:
+        exp = accounts.create_experimenter(db, username="scene-owner", password="a long one!")
+        study = membership.create_study(db, experimenter=exp, name="own consent")
+        p, token = participants.create_participant(db, study_id=study.id, actor="test")
+        membership.set_options(db, by=exp, study_id=study.id, condition_order="fixed",
+                               layouts=["corridor", "room"], questionnaires=["evaluation"],
+                               consent_text="**Pilot consent.** You draw robot paths for "
+                               "about 25 minutes; the lab keeps them for five years.")
+        pid, url = p.id, invite_url(env.settings, token)
+    seed_all_demos(env, pid)  # every demo done: next comes the closing questionnaire, if asked
+    page = context.new_page()
+    open_scene(page, url, button="I agree")
+    page.get_by_text("the lab keeps them for five years").first.wait_for(timeout=15_000)
+    assert page.get_by_text("How should a robot move around people?").count() == 0
+    shot(page, "17_study_consent")
+    page.get_by_role("button", name="I agree").click()
+    # the study did not choose the demo_interface questionnaire: straight to the thank-you
+    page.get_by_text("Your demonstrations and answers are saved").first.wait_for(
+        timeout=30_000)
+    s = env.session(pid, "done")
+    assert page.get_by_role("button", name="Submit answers").count() == 0
+    with session_scope(env.settings.db_url) as db:
+        assert surveys.answers_of_study(db, study.id) == []
+        assert db.get(Participant, pid).consent_at is not None
+    assert s.session_id is None  # the sitting was ended
