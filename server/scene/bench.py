@@ -42,6 +42,7 @@ FLAGS = ["--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader", "--disa
 VIEWPORT = {"width": 1280, "height": 800}
 PROMISE_S = 20 * 60  # the consent text: "about 20-30 minutes"
 HAND_SPEED = 1.0  # m/s of the pointer on the floor while drawing
+HAND_STEP = 0.3  # m between the pointer positions the bench sends (one drag update each)
 DISMISS_WEBGL_NOTICE = """() => {
   const t = [...document.querySelectorAll("*")].find((e) => e.childElementCount === 0 &&
       e.textContent.includes("Software WebGL rendering detected"));
@@ -92,21 +93,29 @@ def _pixel(client: viser.ClientHandle, xy) -> tuple[float, float]:
         VIEWPORT["height"] / 2 + f * pc[1] / pc[2])
 
 
-def _draw(page, session, points: np.ndarray) -> float:
-    """Drag along ``points`` at HAND_SPEED; returns the seconds it took."""
-    t0 = time.monotonic()
+def _hand(points: np.ndarray, step: float = HAND_STEP) -> np.ndarray:
+    """The pointer positions of a hand drawing ``points``: about every ``step`` m, both ends
+    kept (the browser's drag updates come at ~20 Hz; a hand moves a few cm between them)."""
     keep = [0]
-    for i in range(1, len(points)):  # a pointer step about every 0.25 m
-        if np.hypot(*(points[i, :2] - points[keep[-1], :2])) >= 0.25 or i == len(points) - 1:
+    for i in range(1, len(points)):
+        if np.hypot(*(points[i, :2] - points[keep[-1], :2])) >= step or i == len(points) - 1:
             keep.append(i)
-    pts = points[keep, :2]
+    return points[keep]
+
+
+def _draw(page, session, points: np.ndarray) -> float:
+    """Drag through the pointer positions ``points`` at HAND_SPEED; returns the seconds."""
+    t0 = time.monotonic()
+    pts = points[:, :2]
     page.mouse.move(*_pixel(session.client, pts[0]))
     page.mouse.down()
     for a, b in zip(pts[:-1], pts[1:], strict=True):
-        page.mouse.move(*_pixel(session.client, b), steps=5)
+        page.mouse.move(*_pixel(session.client, b))
         page.wait_for_timeout(1000 * float(np.hypot(*(b - a))) / HAND_SPEED)
     page.mouse.up()
     _wait(lambda: not session.drawing.dragging, what="the end of the stroke")
+    if len(session.drawing.points()) < 2:
+        raise RuntimeError("bench scene: the drag drew no path (is something over the floor?)")
     return time.monotonic() - t0
 
 
@@ -143,7 +152,8 @@ def hurried_strokes(layout_names: tuple[str, ...] = ("corridor", "room"), *, per
             for side in sides:
                 for amp in (0.75, 0.85, 0.65, 0.95, 0.55, 1.1, 1.3, 0.45):
                     for width in (2.0, 1.6, 2.5):
-                        pts = _swerve(start, goal, human, float(side), amp, width, 0.22)
+                        pts = _hand(_swerve(start, goal, human, float(side), amp, width,
+                                            0.22))  # checked as the hand will draw it
                         try:
                             process_stroke(Stroke(layout=name, scenario=sc.id,
                                                   points=pts.tolist(), view="top"),
@@ -229,6 +239,7 @@ def _session(page, scene, pid: int, url: str, per_pair: int,
         if session.state == "rejected":
             rejected += 1
             page.get_by_role("button", name="Redo").click()
+            _wait(lambda: session.state == "drawing", what="drawing after Redo")
             continue
         replay_total += session.demo.summary.duration_s
         t = time.monotonic()
