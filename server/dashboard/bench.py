@@ -3,7 +3,8 @@
 A fresh data dir holds one study of 24 participants, each with the kept demos both layouts need
 (demos per scenario × scenarios; copies of processed persona strokes, so the rows are real) and
 one training job per layout (48: running with epochs, succeeded with a policy and its fidelity,
-queued, failed). A signed-in client then requests the overview page and the grid htmx polls,
+queued, failed); every second participant has an opened evaluation with its 24 stored episodes,
+some watched and rated. A signed-in client then requests the overview page and the grid htmx polls,
 in this process (no network), and reports p50/p95 in ms.
 """
 
@@ -57,15 +58,55 @@ def _seed(settings, n_participants: int) -> int:
                                   if status == "failed" else None)
                 db.add(job)
                 db.flush()
-                if status == "succeeded":
+                if status == "succeeded":  # (the policy directory is never read here)
                     rng = np.random.default_rng(k)
                     db.add(Policy(participant_id=p.id, job_id=job.id, layout=layout,
                                   directory=f"policies/job_{job.id:06d}", config={},
                                   demo_set_hash="0" * 64, seed=0, code_version="bench",
                                   fidelity={"success_demo_starts": 1.0,
                                             "success_random_starts": float(rng.uniform(.8, 1))}))
+            if k % 2:
+                _evaluation(db, p.id, watched=k)
             db.commit()
         return study.id
+
+
+def _evaluation(db, participant_id: int, watched: int) -> None:
+    """A prepared and opened evaluation with its 24 stored episodes (tiny trajectories), the
+    first ``watched`` of them shown and each fully watched condition rated."""
+    from server.models import utcnow
+    from server.models.evaluation import (
+        Evaluation,
+        EvaluationEpisode,
+        EvaluationRating,
+        EvaluationView,
+    )
+    from study.conditions import LABELS, PAPER_ORDER
+    from study.protocol import EvaluationPlan
+
+    order = [str(c) for c in PAPER_ORDER]
+    ev = Evaluation(participant_id=participant_id, design="fixed", rank=0, order=order,
+                    labels=dict(zip(order, LABELS, strict=True)), policy_ids={},
+                    status="ready", prepared_by="bench", opened_at=utcnow())
+    db.add(ev)
+    db.flush()
+    plan = EvaluationPlan(tuple(order))
+    eps = [EvaluationEpisode(evaluation_id=ev.id, condition=s.condition, layout=s.layout,
+                             scenario=s.scenario, controller={"kind": "planner"},
+                             layout_hash="0" * 64, seed=0, start=[0, 0, 0], goal=[0, 0],
+                             human=[0, 0, 0], outcome="success", steps=1,
+                             trajectory=[[0, 0, 0, 0, 0, 0]], metrics={})
+           for s in plan.episodes]
+    db.add_all(eps)
+    db.flush()
+    db.add_all([EvaluationView(evaluation_id=ev.id, episode_id=e.id, view="eye")
+                for e in eps[:watched]])
+    per = plan.episodes_per_condition()
+    for i, cond in enumerate(order[:watched // per]):
+        db.add(EvaluationRating(evaluation_id=ev.id, participant_id=participant_id,
+                                questionnaire="evaluation", condition=cond, position=i + 1,
+                                label=LABELS[i], episodes_rated=[e.id for e in eps[
+                                    i * per:(i + 1) * per]]))
 
 
 def bench_dashboard(*, participants: int = 24, requests: int = 40) -> dict:
