@@ -43,6 +43,7 @@ log = logging.getLogger(__name__)
 INVALID_LINK = ("This link is no longer valid. It may be mistyped, or the participation it "
                 "belonged to has ended. Please contact the experimenter.")
 THANKS = "Your demonstrations and answers are saved. You can close this page now."
+THANKS_DEMOS = "Your demonstrations are saved. You can close this page now."  # no questions
 TRAIL = "/replay/trail"
 WATCH_EVERY = 2.0  # (decision) s between checks that the participant still exists (withdrawal)
 HEAD_TURN = math.radians(30.0)  # one press of a head-turn button in the human's eye view
@@ -159,7 +160,8 @@ class DemoSession:
         progress = self._progress()
         if progress.finished:
             self.state = "done"
-            screens.message(self.client, "Thank you", THANKS)
+            screens.message(self.client, "Thank you",
+                            THANKS if progress.ask_questionnaire else THANKS_DEMOS)
             return
         with session_scope(self.db_url) as db:
             self.session_id = sessions.start_session(db, participant=self._participant(db),
@@ -451,7 +453,7 @@ class DemoSession:
             return str(err)
         self.session_id = None
         self.state = "done"
-        screens.message(self.client, "Thank you", THANKS)
+        screens.message(self.client, "Thank you", THANKS if answers is not None else THANKS_DEMOS)
         return None
 
     def _teardown_stage(self) -> None:

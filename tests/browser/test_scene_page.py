@@ -206,7 +206,7 @@ def test_the_studys_consent_text_and_questionnaire_choice(env: Env, context) -> 
     shot(page, "17_study_consent")
     page.get_by_role("button", name="I agree").click()
     # the study did not choose the demo_interface questionnaire: straight to the thank-you
-    page.get_by_text("Your demonstrations and answers are saved").first.wait_for(
+    page.get_by_text("Your demonstrations are saved").first.wait_for(
         timeout=30_000)
     s = env.session(pid, "done")
     assert page.get_by_role("button", name="Submit answers").count() == 0
