@@ -133,3 +133,17 @@ def test_a_resumed_auto_run_keeps_its_checkpoints_precision(tiny_config, demos, 
     # the first epoch's row was written when the run was to have 1 epoch
     drop = lambda rows: [{k: v for k, v in r.items() if k != "epochs"} for r in rows]  # noqa: E731
     assert drop(metrics(resumed)) == drop(metrics(whole))
+
+
+def test_the_tables_rule_is_two_fp32_seed_sds():
+    from trainer.precision_table import COLUMNS, markdown, matches
+
+    assert matches([0.0, 0.1, 0.2], [0.3])  # SD 0.1: 0.2 off is within 2 SD
+    assert not matches([0.0, 0.1, 0.2], [0.31, 0.31])
+    assert not matches([0.0, 0.0, 0.0], [0.05, 0.0, 0.0])  # a zero SD admits no difference
+    assert matches([0.5, 0.5, 0.5], [0.5, 0.5, 0.5])
+    col = {"fp32": [0.0, 0.0, 0.0], "bf16": [0.15, 0.0, 0.0], "fp32_sd": 0.0, "matches": False}
+    cell = {"persona": "wall-follow", "layout": "room", "matches": False,
+            "columns": dict.fromkeys(COLUMNS, col)}
+    row = markdown({"cells": [cell]}).splitlines()[2]
+    assert row.startswith("| wall-follow | room | 0±0 / 0.05 ✗ |") and row.endswith("| no |")
