@@ -7,9 +7,11 @@ speeds that vary a little around the persona's choice. Seeded: the same seed giv
 strokes.
 
 - ``front-curve``: a smooth curve that passes through the human's field of view at about
-  1.0 m (on the side the human faces, where the layout allows), slowing down near the human.
-- ``wall-follow``: keeps to the walls on the side away from the human, as far from the human
-  as the layout allows (about 1.5 m or more), and drives faster.
+  1.0 m (on the side the human faces, where the layout allows; as wide as the walls allow where
+  they leave less), slowing down near the human.
+- ``wall-follow``: keeps to the walls on the side away from the human (behind them when they
+  stand on the robot's line facing across it), as far from the human as the layout allows, and
+  drives faster.
 
 The shape is built in the frame of the straight start-goal line: a lateral offset profile
 l(t) along it, which keeps the construction the same for every layout.
@@ -58,10 +60,16 @@ def _widest_offset(frame: LineFrame, boxes: Boxes, layout: Layout, t: np.ndarray
 
 def _room_on_side(frame: LineFrame, boxes: Boxes, layout: Layout, t: np.ndarray,
                   shape: np.ndarray) -> float:
-    """+1 or -1: the side of the line with more free room."""
+    """+1 or -1: the side of the line with more free room.
+
+    (decision) Within 10 cm of a tie (a person in the middle of a corridor) the persona keeps
+    to its right, as people passing one another do, so that its strokes of one pair agree.
+    """
     left = _widest_offset(frame, boxes, layout, t, shape, +1.0)
     right = _widest_offset(frame, boxes, layout, t, shape, -1.0)
-    return 1.0 if left >= right else -1.0
+    if abs(left - right) < 0.10:
+        return -1.0
+    return 1.0 if left > right else -1.0
 
 
 def _front_curve(frame: LineFrame, boxes: Boxes, layout: Layout, sc: Scenario,
@@ -83,8 +91,13 @@ def _front_curve(frame: LineFrame, boxes: Boxes, layout: Layout, sc: Scenario,
         front = _room_on_side(frame, boxes, layout, t, bump)
     candidates = [front, -front]
     side = next((s for s in candidates if _free(boxes, layout, frame.world(t, offsets(s)))),
-                candidates[0])
-    lat = offsets(side)
+                None)
+    if side is not None:
+        lat = offsets(side)
+    else:  # (decision) less room than the preferred distance on both sides (a person in the
+        # middle of a corridor): pass on the preferred side as wide as the walls allow
+        side = front
+        lat = side * (_widest_offset(frame, boxes, layout, t, bump, side) - 0.02) * bump
     d_h = np.hypot(t - t_h, lat - l_h)
     v_far = 0.20 + rng.normal(0.0, 0.01)
     v_near = 0.12 + rng.normal(0.0, 0.008)
@@ -98,8 +111,13 @@ def _wall_follow(frame: LineFrame, boxes: Boxes, layout: Layout, sc: Scenario,
     _, l_h = frame.local(np.asarray(sc.human))
     ramp = min(1.0, frame.length / 4)
     shape = _smoothstep(t / ramp) * _smoothstep((frame.length - t) / ramp)
-    side = -float(np.sign(l_h)) if abs(l_h) > 0.2 else _room_on_side(frame, boxes, layout, t,
-                                                                      shape)
+    facing = np.array([np.cos(sc.human[2]), np.sin(sc.human[2])])
+    if abs(l_h) > 0.2:  # the human stands off the line: keep to the other side
+        side = -float(np.sign(l_h))
+    elif abs(facing @ frame.n) > 0.3:  # (decision) on the line, facing across: behind them
+        side = -float(np.sign(facing @ frame.n))
+    else:
+        side = _room_on_side(frame, boxes, layout, t, shape)
     amp = _widest_offset(frame, boxes, layout, t, shape, side) - abs(rng.normal(0.0, 0.02))
     speed = np.full_like(t, 0.235 + rng.normal(0.0, 0.008))
     return side * amp * shape, speed

@@ -7,6 +7,9 @@ A layout is a JSON file in ``sim/layouts/`` (or any path) with:
   Every obstacle is one ``O_i`` of the observation (closest distance and bearing).
 - ``scenarios``: exactly the study's human position–orientation pairs, numbered ``0..n-1``, each
   with ``human: [x, y, yaw]``, ``robot_start: [x, y, yaw]`` and ``goal: [x, y]``.
+- ``decisions`` (optional): every dimension the file invents (the paper gives none of its
+  layouts' measures), each with its reason, so that a reader knows what is the paper's and what
+  is navstudy's.
 
 A new environment is a new data file; it is validated on load and a bad file raises
 :class:`LayoutError` naming the file and the field. Files in the directories listed in
@@ -76,6 +79,7 @@ class _LayoutFile(BaseModel):
     bounds: tuple[float, float, float, float]
     obstacles: list[_Obstacle] = Field(min_length=1)
     scenarios: list[_Scenario] = Field(min_length=1)
+    decisions: dict[str, str] = Field(default_factory=dict)
 
     @model_validator(mode="after")
     def _consistent(self) -> _LayoutFile:
@@ -132,6 +136,7 @@ class Layout:
     box_yaw: np.ndarray
     box_height: np.ndarray
     scenarios: tuple[Scenario, ...]
+    decisions: tuple[tuple[str, str], ...] = ()  # (what, why) for every invented dimension
 
     @cached_property
     def content_hash(self) -> str:
@@ -187,6 +192,7 @@ class Layout:
                  "goal": {"x": s.goal[0], "y": s.goal[1]}}
                 for s in self.scenarios
             ],
+            "decisions": dict(self.decisions),
         }
 
 
@@ -217,6 +223,7 @@ def parse_layout(data: dict, *, source: str = "<dict>") -> Layout:
         box_height=np.array([o.height for o in obs], dtype=np.float64),
         scenarios=tuple(Scenario(s.id, s.color, s.label, tuple(s.human), tuple(s.robot_start),
                                  tuple(s.goal)) for s in spec.scenarios),
+        decisions=tuple(spec.decisions.items()),
     )
 
 

@@ -2,11 +2,12 @@
 
 Strokes are built from the layout numbers (``sim/layouts/*.json``):
 
-- room, 5 x 5 m: robot start (0.6, 2.5) facing east, goal (4.4, 2.5); human at (2.5, 2.5)
-  (scenarios 0, 1), (2.5, 3.4) (2) and (2.9, 1.9) (3); table box centre (3.9, 0.9), size
-  (1.4, 0.8), i.e. x in [3.2, 4.6], y in [0.5, 1.3].
-- corridor, 8 x 2.2 m: robot start (0.6, 1.1), goal (7.4, 1.1); human at (4.0, 0.4)
-  (scenarios 0, 1) and (4.0, 1.8) (2, 3).
+- room, 5 x 5 m: robot start (0.6, 2.5) facing east, goal (4.4, 2.5) in scenarios 0 and 2;
+  (2.2, 0.6) facing north to (2.2, 4.4) in 1; (0.6, 4.4) to (4.4, 2.2) in 3. Human at
+  (2.5, 2.5) (scenarios 0, 1), (2.5, 3.4) (2) and (2.9, 1.9) (3); table box centre (3.9, 0.9),
+  size (1.4, 0.8), i.e. x in [3.2, 4.6], y in [0.5, 1.3].
+- corridor, 8 x 2.2 m: robot start (0.6, 1.1), goal (7.4, 1.1); human at (4.0, 0.4) (scenario
+  0), (4.0, 1.1) (1, 2: the middle) and (4.0, 1.8) (3).
 """
 
 from __future__ import annotations

@@ -29,7 +29,7 @@ def line_stroke(layout: str, scenario: int, x0: float, y0: float, x1: float, y1:
 def room_demos():
     strokes = [line_stroke("room", 2, 0.6, 2.5, 2.0, 2.0),
                line_stroke("room", 2, 0.6, 2.5, 1.8, 2.9, v=0.15),
-               line_stroke("room", 3, 0.6, 2.5, 2.0, 3.0, v=0.24)]
+               line_stroke("room", 3, 0.6, 4.4, 2.0, 3.6, v=0.24)]
     return [process_stroke(s) for s in strokes]
 
 

@@ -140,18 +140,41 @@ def _means(demos: list[ProcessedDemo]) -> tuple[float, float, float]:
             float(np.mean([d.summary.mean_speed_mps for d in demos])))
 
 
+# where the layout leaves room for a distance to show: in the corridor, the pairs with the
+# human against a wall (in the middle pairs both pass as wide as the walls allow, ~0.77 m)
+_ROOMY = {"corridor": (0, 3), "room": (0, 1, 2, 3)}
+
+
+def _of(persona, scenarios):
+    strokes, demos = persona
+    return [d for s, d in zip(strokes, demos, strict=True) if s.scenario in scenarios]
+
+
 @pytest.mark.parametrize("layout", LAYOUTS)
 def test_personas_differ_measurably(personas, layout):
-    fc_dist, fc_area, fc_speed = _means(personas["front-curve", layout][1])
-    wf_dist, wf_area, wf_speed = _means(personas["wall-follow", layout][1])
-    # seed 0: corridor 0.97 vs 1.46 m, room 1.00 vs 1.67 m
+    fc_dist, fc_area, fc_speed = _means(_of(personas["front-curve", layout], _ROOMY[layout]))
+    wf_dist, wf_area, wf_speed = _means(_of(personas["wall-follow", layout], _ROOMY[layout]))
+    # seed 0: corridor 0.99 vs 1.47 m, room 0.97 vs 1.67 m
     assert 0.85 <= fc_dist <= 1.15
     assert wf_dist >= 1.4
     assert wf_dist - fc_dist >= 0.3
-    # seed 0: corridor 0.68 vs 4.37 m^2, room 1.20 vs 4.96 m^2
+    # seed 0: corridor 0.69 vs 4.30 m^2, room 0.94 vs 3.91 m^2
     assert wf_area >= 2.0 * fc_area and wf_area - fc_area >= 1.0
-    # seed 0: corridor 0.16 vs 0.24 m/s, room 0.13 vs 0.23 m/s
+    # seed 0: corridor 0.16 vs 0.24 m/s, room 0.14 vs 0.23 m/s
     assert wf_speed >= fc_speed + 0.03
+
+
+def test_personas_pass_a_person_in_the_corridor_middle_on_their_own_sides(personas):
+    """Corridor pair 2 (middle, facing across, i.e. north): front-curve passes in front of the
+    person (north), wall-follow behind them (south); each on its side in every stroke."""
+    human_x, human_y = get_layout("corridor").scenario(2).human[:2]
+    for name, north in (("front-curve", True), ("wall-follow", False)):
+        demos = _of(personas[name, "corridor"], (2,))
+        assert len(demos) >= 3
+        for demo in demos:
+            path = np.asarray(demo.path)[:, :2]
+            at_human = path[np.argmin(np.abs(path[:, 0] - human_x)), 1]
+            assert (at_human > human_y + 0.5) if north else (at_human < human_y - 0.5), name
 
 
 @pytest.mark.parametrize("layout", LAYOUTS)
