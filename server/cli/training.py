@@ -72,6 +72,8 @@ def train(
     t0 = time.perf_counter()
     with EpochProgress(f"{layout}") as progress:
         trainer = Trainer(config, ds, out_dir=out, callback=progress)
+        if config.precision == "auto":  # resolved by the trainer: say what it picked, and why
+            note(trainer.precision_note)
         # a checkpoint that cannot be resumed with these settings is the user's to fix
         result = user_errors(trainer.train, resume=not no_resume, prefix=f"{out}: ")
     paths = finalize(trainer, out)

@@ -170,6 +170,10 @@ def submit_demo(db: Session, *, participant: Participant, stroke: Stroke,
     """
     if session_id is not None:
         get_session(db, session_id, participant=participant)
+    # Hand the connection back before the stroke waits for the processing pool: under load
+    # the waiting strokes held every connection of the engine (issue 19, item 14). Loaded
+    # rows stay usable (expire_on_commit=False); nothing has been written yet.
+    db.commit()
     t0 = time.perf_counter()
     try:
         summary, version, n_transitions, blob = process(stroke, processes=processes)

@@ -143,7 +143,9 @@ class Member:
             fidelity = {k: v for k, v in ev.summary.items() if not isinstance(v, dict)}
             policy = Policy(participant_id=self.owner, job_id=job.id, layout=job.layout,
                             directory=str(self.out_dir.relative_to(self.settings.data_dir)),
-                            config=self.config.to_dict(), demo_set_hash=demo_set_hash(self.demos),
+                            # the run's own config: precision resolved (never "auto"), its seed
+                            config=trainer.runs[index].config.to_dict(),
+                            demo_set_hash=demo_set_hash(self.demos),
                             layout_hash=layout_hash(job.layout),
                             seed=self.config.seed, code_version=code_version(),
                             fidelity=fidelity)

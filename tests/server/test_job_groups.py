@@ -90,3 +90,17 @@ def test_a_group_trains_together_and_a_cancelled_member_leaves(tmp_path: Path) -
     assert run_group(alone, settings, group_size=1) == "succeeded"
     assert rows(settings, c) == rows(settings, alone)
     assert sorted(rows(settings, c)) == list(range(1, CONFIG["epochs"] + 1))
+
+
+def test_a_policy_records_the_precision_its_run_resolved_never_auto(tmp_path: Path) -> None:
+    """precision=auto is resolved by the trainer; the policy row (what the dashboard and REST
+    show) names the precision really trained in, and the member's own seed."""
+    settings = Settings(data_dir=tmp_path, database_url=None, redis_url=None)
+    upgrade(settings.db_url)
+    (job,) = jobs(settings, [5], {**CONFIG, "epochs": 1, "precision": "auto"})
+    assert run_group(job, settings) == "succeeded"
+    with session_scope(settings.db_url) as db:
+        policy = db.scalars(select(Policy).where(Policy.job_id == job)).one()
+        assert policy.config["precision"] in ("fp32", "bf16")
+        assert policy.config["seed"] == 5 and policy.seed == 5
+        assert get_job(db, job).config["precision"] == "auto"  # what was asked stays recorded

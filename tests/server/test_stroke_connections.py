@@ -22,6 +22,17 @@ from tests.server.conftest import API
 
 
 def test_a_stroke_in_processing_holds_no_database_connection(tmp_path, strokes, monkeypatch):
+    _check(tmp_path, strokes, monkeypatch, with_session=False)
+
+
+def test_a_stroke_of_a_session_in_processing_holds_no_database_connection(tmp_path, strokes,
+                                                                           monkeypatch):
+    """With a session id (the scene's and the REST session path), the session check's read is
+    handed back too."""
+    _check(tmp_path, strokes, monkeypatch, with_session=True)
+
+
+def _check(tmp_path, strokes, monkeypatch, *, with_session: bool):
     settings = Settings(data_dir=tmp_path, database_url=None, redis_url=None,
                         stroke_processes=0)
     client = TestClient(create_app(settings))
@@ -38,9 +49,17 @@ def test_a_stroke_in_processing_holds_no_database_connection(tmp_path, strokes, 
         return real(*args, **kwargs)
 
     monkeypatch.setattr(demos, "process", paused)
+    body = strokes[0].model_dump()
+    if with_session:
+        session = client.post(f"{API}/participants/{pid}/sessions", json={"kind": "demonstration"},
+                              headers={"Authorization": f"Bearer {token}"})
+        assert session.status_code == 201, session.text
+        query = f"?session_id={session.json()['id']}"
+    else:
+        query = ""
     answers = []
     sender = threading.Thread(target=lambda: answers.append(client.post(
-        f"{API}/participants/{pid}/demonstrations", json=strokes[0].model_dump(),
+        f"{API}/participants/{pid}/demonstrations{query}", json=body,
         headers={"Authorization": f"Bearer {token}"})))
     sender.start()
     try:
