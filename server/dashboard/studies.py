@@ -24,6 +24,7 @@ from server.dashboard.auth import (
 from server.dashboard.render import page
 from server.deps import SessionDep, SettingsDep
 from server.errors import AppError, Forbidden
+from server.models.scene_order import SCENE_ORDER_DEFAULT
 from server.schemas import StudyCreate
 from server.services import accounts, membership, participants, studies, training
 from server.services.audit import audit
@@ -95,7 +96,7 @@ def logout(viewer: UserDep, db: SessionDep) -> Response:
 def _form_ctx(**extra) -> dict:
     return {"layouts": layout_names(), "presets": list(PRESETS),
             "orders": [o.value for o in OrderDesign], "questionnaires": list(QUESTIONNAIRES),
-            **extra}
+            "scene_order_default": SCENE_ORDER_DEFAULT, **extra}
 
 
 @router.get("/", response_class=HTMLResponse)
@@ -117,7 +118,7 @@ async def create_study(request: Request, viewer: UserDep, db: SessionDep) -> Res
     form = await request.form()
     values = {k: form.get(k, "") for k in ("name", "description", "demos_per_scenario",
                                            "training_preset", "condition_order",
-                                           "consent_text")}
+                                           "scene_order", "consent_text")}
     chosen_layouts = form.getlist("layouts")
     chosen_q = form.getlist("questionnaires")
     errors: dict[str, str] = {}
@@ -126,7 +127,8 @@ async def create_study(request: Request, viewer: UserDep, db: SessionDep) -> Res
         dps = values["demos_per_scenario"].strip()  # a form sends text; the API wants an int
         body = StudyCreate(name=values["name"], description=values["description"],
                            demos_per_scenario=int(dps) if dps.lstrip("-").isdigit() else (dps or 3),
-                           training_preset=values["training_preset"] or "paper")
+                           training_preset=values["training_preset"] or "paper",
+                           scene_order=values["scene_order"] or SCENE_ORDER_DEFAULT)
     except ValidationError as err:
         errors = _validation_errors(err)
     if not chosen_layouts:
@@ -138,7 +140,7 @@ async def create_study(request: Request, viewer: UserDep, db: SessionDep) -> Res
             study = membership.create_study(
                 db, experimenter=viewer.experimenter, name=body.name,
                 description=body.description, demos_per_scenario=body.demos_per_scenario,
-                training_preset=body.training_preset)
+                training_preset=body.training_preset, scene_order=body.scene_order)
             membership.set_options(db, by=viewer.experimenter, study_id=study.id,
                                    condition_order=values["condition_order"],
                                    layouts=chosen_layouts, consent_text=values["consent_text"],

@@ -111,3 +111,26 @@ def test_grid_counts_new_participants_and_a_withdrawal_says_what_went(client) ->
 def test_fidelity_badge_thresholds(demo: float, random: float, badge: str) -> None:
     assert fidelity_badge({"success_demo_starts": demo, "success_random_starts": random}) == badge
     assert fidelity_badge(None) is None
+
+
+def test_the_create_form_sets_the_demonstration_pair_order(client) -> None:
+    """The study form offers the scene's pair order (issue 18.9); a bad value gets the API's
+    message, and the chosen design is what the scene draws participants' orders from."""
+    from server.db import session_scope
+    from server.scene.order import study_design
+
+    csrf = sign_in(client)
+    page_html = client.get("/").text
+    assert 'id="scene_order"' in page_html and 'for="scene_order"' in page_html
+    r = client.post("/studies", data={"name": "o", "csrf": csrf, "layouts": ["room"],
+                                      "condition_order": "fixed", "scene_order": "sometimes"})
+    assert r.status_code == 422
+    msgs = dict(re.findall(r'id="err-(\w+)" role="alert">([^<]+)', r.text))
+    assert "counterbalanced" in msgs["scene_order"]
+    r = client.post("/studies", data={"name": "o", "csrf": csrf, "layouts": ["room"],
+                                      "condition_order": "fixed",
+                                      "scene_order": "counterbalanced"}, follow_redirects=False)
+    assert r.status_code == 303
+    sid = int(r.headers["location"].rsplit("/", 1)[1])
+    with session_scope(client.app.state.settings.db_url) as db:
+        assert study_design(db, sid) == "counterbalanced"
