@@ -139,6 +139,17 @@ def open_scene(page, url: str, button: str | None = None, text: str | None = Non
         page.get_by_text(text).first.wait_for(timeout=30_000)
 
 
+def scroll_to(page, selector: str) -> None:
+    """Scroll the element ``selector`` names into view, found when the call runs.
+
+    The dashboard's live sections are replaced by htmx every 2 s (outerHTML), so an element
+    handle Playwright resolved a moment earlier can be detached before it is scrolled to.
+    """
+    found = page.evaluate("s => { const e = document.querySelector(s);"
+                          " if (e) e.scrollIntoView({block: 'start'}); return !!e; }", selector)
+    assert found, f"no element {selector!r} on the page"
+
+
 def shot(page, name: str) -> Path:
     ARTIFACTS.mkdir(exist_ok=True)
     path = ARTIFACTS / f"{name}.png"

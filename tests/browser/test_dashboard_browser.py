@@ -20,7 +20,7 @@ import pandas as pd
 import pytest
 
 from study.simulate import simulate_study
-from tests.browser.conftest import shot, wait_for
+from tests.browser.conftest import scroll_to, shot, wait_for
 from tests.server._procs import TINY, free_port, room_strokes, start_worker
 
 PASSWORD = "dashboard password 1"
@@ -219,12 +219,12 @@ def test_training_with_overrides_progress_and_curve_advance_then_cancel(page, st
     assert int(points) >= first + 2  # one point per epoch row
     assert page.evaluate("window.__same_document") is True
     assert "ETA" in page.locator(f"#job-{job}").inner_text()
-    page.locator("#train-h").scroll_into_view_if_needed()
+    scroll_to(page, "#train-h")
     shot(page, "dashboard_06_training_progress")
     page.get_by_role("button", name=f"Cancel job {job}").click()
     page.locator(f"#job-{job}", has_text="cancelled").wait_for(timeout=120_000)
     assert page.evaluate("window.__same_document") is True
-    page.locator("#train-h").scroll_into_view_if_needed()
+    scroll_to(page, "#train-h")
     shot(page, "dashboard_07_training_cancelled")
     assert stack.api.get(f"/training-jobs/{job}", headers=stack.exp).json()["status"] == \
         "cancelled"
@@ -237,7 +237,7 @@ def test_participant_page_shows_the_demo_plots(page, trained) -> None:
     assert imgs.count() == len(room_strokes())
     page.wait_for_function("""() => [...document.querySelectorAll('figure.demo img')]
         .slice(0, 4).every(i => i.complete && i.naturalWidth > 100)""", timeout=60_000)
-    page.locator("#demo-h").scroll_into_view_if_needed()
+    scroll_to(page, "#demo-h")
     shot(page, "dashboard_08_participant_demo_plots")
 
 
@@ -266,7 +266,7 @@ def test_replay_a_demo_from_the_keyboard(page, trained) -> None:
     img = page.locator(f"#replay-{demo} .replay-stage img").bounding_box()
     overlay = page.locator(f"#replay-{demo} svg.replay-overlay").bounding_box()
     assert img == overlay  # the moving robot is drawn on the plot's own pixels
-    fig.scroll_into_view_if_needed()
+    scroll_to(page, f"#replay-{demo}")
     shot(page, "dashboard_13_demo_replay")
     pos = page.get_by_label("Position", exact=True).first
     pos.focus()
@@ -340,7 +340,7 @@ def test_evaluation_section_prepare_open_follow_and_real_robot(page, stack) -> N
     page.goto(f"/participants/{p['id']}")
     page.evaluate("window.__same_document = true")
     section = page.locator("#evaluation")
-    section.scroll_into_view_if_needed()
+    scroll_to(page, "#evaluation")
     assert "Session open" in section.inner_text()
     _session(stack, p["id"], (4, 2, 5), upto=9 + 3)  # condition 1 rated, 3 of condition 2
     section.filter(has_text="watched 11 of 24 episodes · rated 8 of 24").wait_for()
@@ -348,12 +348,12 @@ def test_evaluation_section_prepare_open_follow_and_real_robot(page, stack) -> N
     assert "blinded until" in text and not re.search(r"\b(Ours|DWA|SC|collision|success)\b",
                                                      text)
     assert page.evaluate("window.__same_document") is True  # polled, not reloaded
-    page.locator("#eval-h").scroll_into_view_if_needed()
+    scroll_to(page, "#eval-h")
     shot(page, "dashboard_15_evaluation_blinded")
     _session(stack, p["id"], (3, 3, 3), upto=10 ** 6)
     page.locator("#eval-status strong", has_text=re.compile("^Finished$")).wait_for()
     assert re.search(r"Robot [ABC] = Ours", section.inner_text())
-    page.locator("#eval-h").scroll_into_view_if_needed()
+    scroll_to(page, "#eval-h")
     shot(page, "dashboard_16_evaluation_finished")
     # the real-robot run: marked done, then the answers entered from the keyboard
     rr = page.locator("#real-robot")
@@ -364,7 +364,8 @@ def test_evaluation_section_prepare_open_follow_and_real_robot(page, stack) -> N
         rr.locator(f'input[name="{item}"][value="{score}"]').check()
     page.get_by_role("button", name=f"Save {p['code']}'s real-robot answers").press("Enter")
     rr.filter(has_text="behalf").wait_for()
-    rr.scroll_into_view_if_needed()
+    assert page.evaluate("window.__same_document") is True  # swapped in place, not navigated
+    scroll_to(page, "#real-robot")
     shot(page, "dashboard_17_real_robot")
     r = stack.api.get(f"/participants/{p['id']}/evaluation", headers=stack.exp).json()
     assert r["finished"] and r["steps_done"] == r["steps_total"]

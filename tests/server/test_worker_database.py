@@ -60,11 +60,16 @@ def test_worker_stops_loudly_when_its_database_goes(tmp_path: Path, how: str) ->
     db = data / "navstudy.db"
     assert db.exists()
     if how == "deleted":
-        shutil.rmtree(data)
+        # moved out of the way in one step, then deleted: an rmtree of the live directory races
+        # the worker's queue, which re-creates its SQLite -wal/-shm files there while it polls
+        gone = tmp_path / "deleted"
+        os.rename(data, gone)
     else:  # a copy moved over it: same content, another file (a restore done by rename)
         shutil.copy(db, data / "copy.db")
         os.replace(data / "copy.db", db)
     assert _exit_status(worker) == DATABASE_GONE, worker.describe()
+    if how == "deleted":
+        shutil.rmtree(gone)
     log = worker.log_tail(6000)
     assert f"the database file {db} was {how} while the server was running" in log, log
     assert "navstudy worker: stopped:" in log
