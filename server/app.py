@@ -57,7 +57,10 @@ def create_app(settings: Settings | None = None, *, migrate: bool = True) -> Fas
     @app.get("/healthz", tags=["health"], responses=HEALTH_RESPONSES)
     async def healthz() -> JSONResponse:
         """Liveness: 503 only when the database file was deleted or replaced under the server."""
-        report = await run_in_threadpool(health.liveness, settings)
+        # (decision) on the event loop, not in a worker thread: the check is one stat() of a
+        # local file, and under load every worker thread can be busy, which made /healthz wait
+        # behind the strokes (issue 19 item 14)
+        report = health.liveness(settings)
         return JSONResponse(report, status_code=200 if report["ok"] else 503)
 
     @app.get("/readyz", tags=["health"], responses=HEALTH_RESPONSES)

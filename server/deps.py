@@ -2,17 +2,20 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import AsyncIterator
 from dataclasses import dataclass
 from typing import Annotated
 
+import anyio
 from fastapi import Depends, Request
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from sqlalchemy.orm import Session
+from starlette.concurrency import run_in_threadpool
 
 from server.db import session_factory
 from server.errors import Forbidden, NotAuthenticated
 from server.models import Experimenter, Participant
+from server.security import token_hash
 from server.services import accounts
 from server.settings import Settings
 
@@ -24,12 +27,28 @@ def _settings(request: Request) -> Settings:
 SettingsDep = Annotated[Settings, Depends(_settings)]
 
 
-def _db(settings: SettingsDep) -> Iterator[Session]:
+async def _db(settings: SettingsDep) -> AsyncIterator[Session]:
+    """The request's session. (decision) An async dependency: making a session does no I/O,
+    and closing one whose work was committed does none either, so neither needs a hop to a
+    worker thread (a sync generator dependency makes two per request; issue 19 item 14). A
+    session left inside a transaction is rolled back in a worker thread, as that talks to the
+    database."""
     session = session_factory(settings.db_url)()
     try:
         yield session
     finally:
-        session.rollback()  # anything a service did not commit is discarded
+        # anything a service did not commit is discarded
+        if session.in_transaction():
+            with anyio.CancelScope(shield=True):  # a request cancelled still hands it back
+                await run_in_threadpool(_discard, session)
+        else:
+            session.close()
+
+
+def _discard(session: Session) -> None:
+    try:
+        session.rollback()
+    finally:
         session.close()
 
 
@@ -64,13 +83,43 @@ MISSING_TOKEN = "missing bearer token (Authorization: Bearer <token>)"
 INVALID_TOKEN = "invalid or expired token"  # revoked tokens included
 
 
-def _principal(db: SessionDep, settings: SettingsDep,
-               creds: Annotated[HTTPAuthorizationCredentials | None,
-                                Depends(_bearer)]) -> Principal:
+# Where :class:`server.guards.RequestGuard` leaves whom it found a request's token to belong to
+# (``(token hash, "experimenter" | "participant", id)``), so that the route does not look the
+# token up again.
+CALLER_STATE = "navstudy.caller"
+
+
+def _caller(request: Request, db: SessionDep, settings: SettingsDep,
+            creds: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)]
+            ) -> Experimenter | Participant | None:
+    """Whoever the request's token belongs to (None: no token, or not a live one).
+
+    Resolved once per request: study access (:mod:`server.api.routing`), the principal and the
+    route all get this one answer (FastAPI caches a dependency within a request). Where the
+    guard has just checked the token (every request with a body), its answer is reused and the
+    row loaded by its key: one query instead of the three to four of a token lookup
+    (issue 19 item 14: three lookups per stroke under load).
+    """
+    if creds is None or not creds.credentials:
+        return None
+    known = request.scope.get("state", {}).get(CALLER_STATE)
+    if known is not None and known[0] == token_hash(creds.credentials):
+        row = db.get(Experimenter if known[1] == "experimenter" else Participant, known[2])
+        if row is not None:  # (withdrawn in between: looked up again, and refused)
+            return row
+    return accounts.principal_for_token(db, creds.credentials, settings)
+
+
+CallerDep = Annotated[Experimenter | Participant | None, Depends(_caller)]
+
+
+async def _principal(who: CallerDep,
+                     creds: Annotated[HTTPAuthorizationCredentials | None,
+                                      Depends(_bearer)]) -> Principal:
     # (server.guards has already refused a bad token before any request body was read)
+    # async: no database work left here, so no hop to a worker thread
     if creds is None or not creds.credentials:
         raise NotAuthenticated(MISSING_TOKEN)
-    who = accounts.principal_for_token(db, creds.credentials, settings)
     if isinstance(who, Experimenter):
         return Principal(experimenter=who)
     if isinstance(who, Participant):
@@ -81,7 +130,7 @@ def _principal(db: SessionDep, settings: SettingsDep,
 PrincipalDep = Annotated[Principal, Depends(_principal)]
 
 
-def _experimenter(principal: PrincipalDep) -> Principal:
+async def _experimenter(principal: PrincipalDep) -> Principal:
     if principal.experimenter is None:
         raise Forbidden("this needs an experimenter login")
     return principal

@@ -32,8 +32,10 @@ from starlette.datastructures import Headers
 
 from demos.processing import MAX_POINTS
 from server.db import session_factory
-from server.deps import INVALID_TOKEN, MISSING_TOKEN
+from server.deps import CALLER_STATE, INVALID_TOKEN, MISSING_TOKEN
 from server.errors import AppError
+from server.models import Experimenter
+from server.security import token_hash
 from server.services import accounts
 from server.settings import Settings
 
@@ -116,7 +118,7 @@ class RequestGuard:
         api = path.startswith(API)
         if api and (method, path.rstrip("/")) not in PUBLIC_BODY_ROUTES:  # anonymous: 401 first
             try:
-                refusal = await run_in_threadpool(self._token_refusal, _bearer(headers))
+                refusal = await run_in_threadpool(self._token_refusal, _bearer(headers), scope)
             except AppError as err:  # the database is gone: the same 503 as the routes give
                 await _reply(send, err.status_code, err.message)
                 return
@@ -145,7 +147,10 @@ class RequestGuard:
             return
         await self.app(scope, _replay(bytes(body), receive), send)
 
-    def _token_refusal(self, token: str | None) -> str | None:
+    def _token_refusal(self, token: str | None, scope: Scope) -> str | None:
+        """Why the token is refused (None: it is live). Whom it belongs to is left in the
+        request's state for :func:`server.deps._caller`, which then loads that row by its key
+        instead of looking the token up again."""
         if token is None:
             return MISSING_TOKEN
         db = session_factory(self.settings.db_url)()
@@ -153,7 +158,11 @@ class RequestGuard:
             who = accounts.principal_for_token(db, token, self.settings)
         finally:
             db.close()
-        return None if who is not None else INVALID_TOKEN
+        if who is None:
+            return INVALID_TOKEN
+        kind = "experimenter" if isinstance(who, Experimenter) else "participant"
+        scope.setdefault("state", {})[CALLER_STATE] = (token_hash(token), kind, who.id)
+        return None
 
     @staticmethod
     def _with_headers(scope: Scope, send: Send, t_in: float) -> Send:

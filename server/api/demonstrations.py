@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import time
+from functools import partial
 
 from fastapi import Response
+from starlette.concurrency import run_in_threadpool
 
 from server.api.routing import resource_router
 from server.deps import PrincipalDep, SessionDep, SettingsDep, owned
@@ -17,31 +19,36 @@ router = resource_router(tag="demonstrations")
 @router.post("/participants/{participant_id}/demonstrations", response_model=DemoPublic,
              status_code=201,
              responses={422: {"description": "the stroke is rejected; detail says why"}})
-def submit_demo(participant_id: int, stroke: StrokeCreate, db: SessionDep, who: PrincipalDep,
-                settings: SettingsDep, response: Response, session_id: int | None = None):
+async def submit_demo(participant_id: int, stroke: StrokeCreate, db: SessionDep,
+                      who: PrincipalDep, settings: SettingsDep, response: Response,
+                      session_id: int | None = None):
     """Submit a drawn stroke; it is processed and stored, or rejected with the reason."""
+    # async (issue 19 item 14): the database steps run in worker threads, and the stroke waits
+    # for the processing pool on the event loop, so 24 waiting strokes hold neither a thread
+    # nor (demos.begin_submission) a database connection
     t0 = time.perf_counter()
     owned(who, participant_id)
-    timings: dict[str, float] = {}
-    participant = participants.get_participant(db, participant_id)
-    # Hand the database connection back before the stroke waits for the processing pool: the
-    # token lookup and this read had checked one out, and 24 participants waiting for the pool
-    # each held one, so later requests queued for seconds on the engine's 15 connections
-    # before their handler began (issue 19 item 14). Nothing is written yet; the rows loaded
-    # stay usable (expire_on_commit=False).
-    db.commit()
+
+    def begin():
+        participant = participants.get_participant(db, participant_id)
+        demos.begin_submission(db, participant=participant, session_id=session_id)
+        return participant
+
+    participant = await run_in_threadpool(begin)
+    t1 = time.perf_counter()
     try:
-        row = demos.submit_demo(db, participant=participant,
-                                stroke=stroke, session_id=session_id, actor=who.actor,
-                                processes=settings.stroke_processes, timings=timings)
+        processed = await demos.process_async(stroke, processes=settings.stroke_processes)
     finally:
         # the stroke processing time with its wait for the pool, so that clients (and
         # `navstudy bench api`) can tell it apart from the rest of the request
-        if "processing_ms" in timings:
-            handler = (time.perf_counter() - t0) * 1e3  # with the lookup and the commit
-            response.headers["Server-Timing"] = f"processing;dur={timings['processing_ms']:.2f}"
-            # the rest, in Server-Timing's syntax, for `navstudy bench api`'s breakdown
-            response.headers["Navstudy-Timing"] = f"handler;dur={handler:.2f}"
+        processing = (time.perf_counter() - t1) * 1e3
+        response.headers["Server-Timing"] = f"processing;dur={processing:.2f}"
+    row = await run_in_threadpool(partial(
+        demos.store_demo, db, participant=participant, stroke=stroke, processed=processed,
+        session_id=session_id, actor=who.actor))
+    handler = (time.perf_counter() - t0) * 1e3  # with the lookup and the commits
+    # the rest, in Server-Timing's syntax, for `navstudy bench api`'s breakdown
+    response.headers["Navstudy-Timing"] = f"handler;dur={handler:.2f}"
     return row
 
 

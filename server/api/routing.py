@@ -4,26 +4,29 @@ from __future__ import annotations
 
 import inspect
 from collections.abc import Callable
-from typing import Annotated, Any
+from typing import Any
 
 from fastapi import APIRouter, Depends, Request
 from fastapi.routing import APIRoute
-from fastapi.security import HTTPAuthorizationCredentials
+from starlette.concurrency import run_in_threadpool
 
-from server.deps import SessionDep, _bearer
-from server.services import accounts, membership
+from server.deps import CallerDep, SessionDep
+from server.models import Experimenter
+from server.services import membership
 
 
-def _study_access(request: Request, db: SessionDep,
-                  creds: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)]) -> None:
+async def _study_access(request: Request, db: SessionDep, who: CallerDep) -> None:
     """Every REST route: an experimenter reaches a study's records only as its member (or an
     admin); see :mod:`server.services.membership`. Callers without an experimenter token are left
-    to the route's own dependencies (401 anonymous, own data only for a participant)."""
-    exp = accounts.experimenter_for_token(db, creds.credentials) if creds else None
+    to the route's own dependencies (401 anonymous, own data only for a participant).
+
+    async, with the membership check in a worker thread only for an experimenter: a
+    participant's request (a stroke) makes no extra hop."""
     route = request.scope.get("route")
-    if exp is not None and route is not None:
-        membership.check_route(db, experimenter=exp, method=request.method, path=route.path,
-                               params=request.path_params)
+    if isinstance(who, Experimenter) and route is not None:
+        await run_in_threadpool(membership.check_route, db, experimenter=who,
+                                method=request.method, path=route.path,
+                                params=request.path_params)
 
 
 StudyAccess = Depends(_study_access)

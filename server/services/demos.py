@@ -10,6 +10,7 @@ one of them carries no paths, and ``executed()`` processes its strokes again.
 
 from __future__ import annotations
 
+import asyncio
 import atexit
 import hashlib
 import io
@@ -21,6 +22,7 @@ from concurrent.futures import ProcessPoolExecutor
 from typing import Any, NamedTuple
 
 import numpy as np
+from anyio.to_thread import run_sync as run_in_threadpool
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
@@ -147,11 +149,8 @@ def _process(stroke: dict[str, Any]) -> tuple:
             pack_transitions(demo))
 
 
-def process(stroke: Stroke, *, processes: int | None = None) -> tuple:
-    """:func:`_process` in the pool (``processes`` as ``Settings.stroke_processes``)."""
-    n = pool_size(processes)
-    data = stroke.model_dump()
-    out = _process(data) if n == 0 else _pool_for(n).submit(_process, data).result()
+def _processed(out: tuple) -> tuple:
+    """A :func:`_process` result as ``(summary, version, n_transitions, blob)``, or the 422."""
     if out[0] == "rejected":
         _, problems, code, reason = out
         raise DemoRejectedError(DemoRejected(problems) if problems is not None
@@ -159,27 +158,39 @@ def process(stroke: Stroke, *, processes: int | None = None) -> tuple:
     return out[1:]
 
 
-def submit_demo(db: Session, *, participant: Participant, stroke: Stroke,
-                session_id: int | None = None, actor: str | None = None,
-                processes: int | None = None,
-                timings: dict[str, float] | None = None) -> Demonstration:
-    """Process and store a stroke; a rejected stroke raises 422 and stores nothing.
+def process(stroke: Stroke, *, processes: int | None = None) -> tuple:
+    """:func:`_process` in the pool (``processes`` as ``Settings.stroke_processes``)."""
+    n = pool_size(processes)
+    data = stroke.model_dump()
+    return _processed(_process(data) if n == 0 else _pool_for(n).submit(_process, data).result())
 
-    ``timings``, when given, gets ``processing_ms``: the wait for the pool plus the
-    processing (what `navstudy bench api` subtracts from a request's latency).
-    """
+
+async def process_async(stroke: Stroke, *, processes: int | None = None) -> tuple:
+    """:func:`process` for an ``async`` route: the stroke waits for the pool without holding a
+    worker thread (the REST stroke endpoint; issue 19 item 14)."""
+    n = pool_size(processes)
+    data = stroke.model_dump()
+    if n == 0:  # processing in a request thread (the server before the pool; `bench api`)
+        return _processed(await run_in_threadpool(_process, data))
+    pool = _pool if _pool is not None else await run_in_threadpool(_pool_for, n)  # spawns once
+    return _processed(await asyncio.wrap_future(pool.submit(_process, data)))
+
+
+def begin_submission(db: Session, *, participant: Participant,
+                     session_id: int | None = None) -> None:
+    """What a stroke is checked against before its processing: the session it names is the
+    participant's. Then the connection is handed back: under load the strokes waiting for the
+    processing pool held every connection of the engine (issue 19, item 14). Loaded rows stay
+    usable (expire_on_commit=False); nothing has been written yet."""
     if session_id is not None:
         get_session(db, session_id, participant=participant)
-    # Hand the connection back before the stroke waits for the processing pool: under load
-    # the waiting strokes held every connection of the engine (issue 19, item 14). Loaded
-    # rows stay usable (expire_on_commit=False); nothing has been written yet.
     db.commit()
-    t0 = time.perf_counter()
-    try:
-        summary, version, n_transitions, blob = process(stroke, processes=processes)
-    finally:
-        if timings is not None:
-            timings["processing_ms"] = (time.perf_counter() - t0) * 1e3
+
+
+def store_demo(db: Session, *, participant: Participant, stroke: Stroke, processed: tuple,
+               session_id: int | None = None, actor: str | None = None) -> Demonstration:
+    """Store a processed stroke (:func:`process`'s result) and its audit row, committed."""
+    summary, version, n_transitions, blob = processed
     row = Demonstration(
         participant_id=participant.id, session_id=session_id, layout=stroke.layout,
         scenario=stroke.scenario, view=stroke.view, stroke=stroke.model_dump(),
@@ -192,6 +203,27 @@ def submit_demo(db: Session, *, participant: Participant, stroke: Stroke,
           record_type="demonstration", record_id=row.id)
     db.commit()  # committed before anyone is told it was saved
     return row
+
+
+def submit_demo(db: Session, *, participant: Participant, stroke: Stroke,
+                session_id: int | None = None, actor: str | None = None,
+                processes: int | None = None,
+                timings: dict[str, float] | None = None) -> Demonstration:
+    """Process and store a stroke; a rejected stroke raises 422 and stores nothing.
+
+    ``timings``, when given, gets ``processing_ms``: the wait for the pool plus the
+    processing (what `navstudy bench api` subtracts from a request's latency). The REST
+    endpoint runs the same three steps with :func:`process_async` in the middle.
+    """
+    begin_submission(db, participant=participant, session_id=session_id)
+    t0 = time.perf_counter()
+    try:
+        processed = process(stroke, processes=processes)
+    finally:
+        if timings is not None:
+            timings["processing_ms"] = (time.perf_counter() - t0) * 1e3
+    return store_demo(db, participant=participant, stroke=stroke, processed=processed,
+                      session_id=session_id, actor=actor)
 
 
 def list_demos(db: Session, *, participant_id: int, layout: str | None = None,

@@ -41,14 +41,14 @@ def _check(tmp_path, strokes, monkeypatch, *, with_session: bool):
         participant, token = create_participant(db, study_id=study.id, actor="test")
         pid = participant.id
     started, release = threading.Event(), threading.Event()
-    real = demos.process
+    real = demos._process  # the processing itself (here in a request thread: no pool)
 
     def paused(*args, **kwargs):  # the real processing, after the test has looked
         started.set()
         assert release.wait(60)
         return real(*args, **kwargs)
 
-    monkeypatch.setattr(demos, "process", paused)
+    monkeypatch.setattr(demos, "_process", paused)
     body = strokes[0].model_dump()
     if with_session:
         session = client.post(f"{API}/participants/{pid}/sessions", json={"kind": "demonstration"},
@@ -71,4 +71,93 @@ def _check(tmp_path, strokes, monkeypatch, *, with_session: bool):
     assert held == 0, f"{held} database connection(s) held while the stroke was processed"
     assert answers and answers[0].status_code == 201, answers and answers[0].text
     assert "processing;dur=" in answers[0].headers["server-timing"]
+    client.close()
+
+
+def test_strokes_waiting_for_the_pool_hold_no_worker_thread(tmp_path, strokes):
+    """The endpoint is async: a stroke waits for the processing pool on the event loop. Six
+    strokes queue behind a task that holds the pool's one process; while they wait, the
+    request thread pool lends no thread (each held one when the route was a sync function)."""
+    import multiprocessing
+
+    import anyio
+
+    settings = Settings(data_dir=tmp_path, database_url=None, redis_url=None,
+                        stroke_processes=1)
+    app = create_app(settings)  # (migrates the new database)
+    with session_scope(settings.db_url) as db:
+        study = create_study(db, name="threads", actor="test")
+        participant, token = create_participant(db, study_id=study.id, actor="test")
+        pid = participant.id
+    manager = multiprocessing.Manager()
+    gate = manager.Event()
+    pool = demos._pool_for(1)
+    blocker = pool.submit(gate.wait, 120)  # the pool's process is busy until the gate opens
+    waiting = 6
+    answers: list = []
+    try:
+        with TestClient(app) as client:
+            def send(k: int) -> None:
+                answers.append(client.post(
+                    f"{API}/participants/{pid}/demonstrations",
+                    json=strokes[k % len(strokes)].model_dump(),
+                    headers={"Authorization": f"Bearer {token}"}))
+            senders = [threading.Thread(target=send, args=(k,)) for k in range(waiting)]
+            for t in senders:
+                t.start()
+            deadline = threading.Event()
+            for _ in range(600):  # the six strokes reach the pool's queue
+                if len(pool._pending_work_items) == 1 + waiting:
+                    break
+                deadline.wait(0.1)
+            assert len(pool._pending_work_items) == 1 + waiting
+            borrowed = client.portal.call(
+                lambda: anyio.to_thread.current_default_thread_limiter().borrowed_tokens)
+            gate.set()
+            for t in senders:
+                t.join(120)
+        assert borrowed == 0, f"{borrowed} request thread(s) held by strokes waiting for the pool"
+        assert blocker.result(60) is True
+        assert sorted(a.status_code for a in answers) == [201] * waiting, \
+            [a.text for a in answers if a.status_code != 201]
+    finally:
+        gate.set()
+        manager.shutdown()
+        demos.shutdown_pool()
+
+
+def test_a_request_looks_its_token_up_once(tmp_path, strokes, monkeypatch):
+    """The guard (requests with a body), study access and the principal share one answer: one
+    token lookup per request, where a stroke made three (plus the participant row by key)."""
+    from server.services import accounts
+
+    settings = Settings(data_dir=tmp_path, database_url=None, redis_url=None,
+                        stroke_processes=0)
+    client = TestClient(create_app(settings))
+    with session_scope(settings.db_url) as db:
+        study = create_study(db, name="lookups", actor="test")
+        participant, token = create_participant(db, study_id=study.id, actor="test")
+        pid = participant.id
+    calls: list[str] = []
+    for name in ("principal_for_token", "experimenter_for_token"):
+        real = getattr(accounts, name)
+
+        def counted(*args, _real=real, _name=name, **kwargs):
+            calls.append(_name)
+            return _real(*args, **kwargs)
+        monkeypatch.setattr(accounts, name, counted)
+    headers = {"Authorization": f"Bearer {token}"}
+    r = client.post(f"{API}/participants/{pid}/demonstrations", json=strokes[0].model_dump(),
+                    headers=headers)
+    assert r.status_code == 201, r.text
+    # principal_for_token tries the experimenter tokens first: that is its inner lookup
+    assert calls == ["principal_for_token", "experimenter_for_token"], calls
+    calls.clear()
+    r = client.get(f"{API}/participants/{pid}/demonstrations", headers=headers)  # no body
+    assert r.status_code == 200 and len(r.json()) == 1
+    assert calls == ["principal_for_token", "experimenter_for_token"], calls
+    calls.clear()
+    r = client.get(f"{API}/participants/{pid}/demonstrations",
+                   headers={"Authorization": "Bearer not-a-token"})
+    assert r.status_code == 401 and calls == ["principal_for_token", "experimenter_for_token"]
     client.close()
