@@ -9,7 +9,7 @@ its constants.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 
 from sim.layout import LayoutError, get_layout
@@ -23,6 +23,17 @@ Step = tuple[str, int]  # (layout, scenario id)
 
 class ProtocolError(ValueError):
     """A demonstration plan the study's protocol does not allow."""
+
+
+def study_layouts(chosen: Iterable[str] | None) -> tuple[str, ...]:
+    """The layouts a study's participants work through, in order: those of :data:`DEMO_LAYOUTS`
+    the study chose, in that order, then any other chosen layout by name; none chosen (None
+    or empty): every layout of :data:`DEMO_LAYOUTS`. The demonstration plan, its pair order,
+    the progress and the evaluation all use this one order."""
+    names = set(chosen or ())
+    if not names:
+        return DEMO_LAYOUTS
+    return tuple(n for n in DEMO_LAYOUTS if n in names) + tuple(sorted(names - set(DEMO_LAYOUTS)))
 
 
 def check_demos_per_scenario(n: object) -> int:
@@ -110,10 +121,15 @@ class EvaluationPlan:
     ``order``, its episode in every ``(layout, scenario)``, then its survey; at the end the
     personalisation-importance questionnaire. A session's progress is an index into
     :attr:`steps` (``len(steps)`` = finished), so a reload resumes exactly there.
+
+    ``surveys`` / ``final``: whether the study asks the per-condition evaluation questionnaire
+    and the closing personalisation-importance one (a study may choose neither).
     """
 
     order: tuple[str, ...]
     layouts: tuple[str, ...] = EVALUATION_LAYOUTS
+    surveys: bool = True
+    final: bool = True
     steps: tuple[EvaluationStep, ...] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -127,8 +143,10 @@ class EvaluationPlan:
         steps = []
         for pos, cond in enumerate(self.order, start=1):
             steps += [EvaluationStep("episode", cond, lay, sc, pos) for lay, sc in pairs]
-            steps.append(EvaluationStep("survey", cond, position=pos))
-        steps.append(EvaluationStep("final"))
+            if self.surveys:
+                steps.append(EvaluationStep("survey", cond, position=pos))
+        if self.final:
+            steps.append(EvaluationStep("final"))
         object.__setattr__(self, "steps", tuple(steps))
 
     @property
@@ -141,3 +159,13 @@ class EvaluationPlan:
 
     def episodes_of(self, condition: str) -> list[EvaluationStep]:
         return [s for s in self.episodes if s.condition == condition]
+
+    def situation(self, step: EvaluationStep) -> tuple[int, int]:
+        """``(k, n)``: episode ``step`` is situation k of the n its condition shows."""
+        of = self.episodes_of(step.condition)
+        return of.index(step) + 1, len(of)
+
+    @property
+    def asks_answers(self) -> bool:
+        """Whether the session asks any questionnaire (what its thank-you may say)."""
+        return self.surveys or self.final

@@ -35,8 +35,8 @@ from server.models.evaluation import (
 )
 from server.services import evaluation, participants
 from server.services.evaluation import PLAYBACK_SPEED_MAX
+from server.services.study_plan import chosen_layouts
 from server.worker import enqueue_evaluation
-from study.protocol import EVALUATION_LAYOUTS
 from study.questionnaires import EVALUATION, PERSONALISATION_IMPORTANCE
 from study.statistics import LABELS as APPROACH
 
@@ -66,9 +66,10 @@ def condition_names(ev: Evaluation | None) -> dict[str, str]:
 
 
 def candidates(db: Session, participant: Participant) -> dict[str, list[tuple[Policy, str]]]:
-    """Per evaluation layout, the participant's policies whose job succeeded (newest first),
-    each with its job's preset."""
-    out: dict[str, list[tuple[Policy, str]]] = {lay: [] for lay in EVALUATION_LAYOUTS}
+    """Per layout of the study (what an evaluation prepared now shows), the participant's
+    policies whose job succeeded (newest first), each with its job's preset."""
+    out: dict[str, list[tuple[Policy, str]]] = {
+        lay: [] for lay in chosen_layouts(db, study_id=participant.study_id)}
     for pol, preset in db.execute(
             select(Policy, TrainingJob.preset).join(TrainingJob, Policy.job_id == TrainingJob.id)
             .where(Policy.participant_id == participant.id,
@@ -81,14 +82,15 @@ def candidates(db: Session, participant: Participant) -> dict[str, list[tuple[Po
 
 def section_ctx(db: Session, viewer, participant: Participant, **extra) -> dict:
     ev = evaluation.get_evaluation(db, participant)
+    layouts = chosen_layouts(db, study_id=participant.study_id)
     ctx = {"viewer": viewer, "p": participant, "ev": ev, "speed_max": PLAYBACK_SPEED_MAX,
-           "layouts": list(EVALUATION_LAYOUTS), "blinded": blinded(ev), **extra}
+           "layouts": list(layouts), "blinded": blinded(ev), **extra}
     if ev is None or ev.status == "failed":
         cands = candidates(db, participant)
         ctx["candidates"] = cands
         ctx["defaults"] = {lay: getattr(evaluation.default_policy(db, participant, lay), "id",
-                                        None) for lay in EVALUATION_LAYOUTS}
-        ctx["can_prepare"] = all(cands[lay] for lay in EVALUATION_LAYOUTS)
+                                        None) for lay in layouts}
+        ctx["can_prepare"] = all(cands[lay] for lay in layouts)
     if ev is None:
         return ctx
     plan = evaluation.plan_of(ev)
@@ -159,7 +161,8 @@ async def prepare(request: Request, participant_id: int, viewer: MemberDep, db: 
     form = await request.form()
     p = participants.get_participant(db, participant_id)
     back = str(form.get("back", ""))
-    chosen = {lay: str(form.get(f"policy_{lay}", "")).strip() for lay in EVALUATION_LAYOUTS}
+    chosen = {lay: str(form.get(f"policy_{lay}", "")).strip()
+              for lay in chosen_layouts(db, study_id=p.study_id)}
     speed = str(form.get("playback_speed", "")).strip() or "1"
     try:
         bad = [lay for lay, v in chosen.items() if v and not v.isdigit()]

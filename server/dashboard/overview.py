@@ -28,8 +28,8 @@ from server.models import (
 from server.models.evaluation import Evaluation, EvaluationRating, EvaluationView
 from server.models.membership import StudyOption
 from server.models.withdrawal import Withdrawal
-from sim.layout import get_layout, layout_names
-from study.protocol import EVALUATION_LAYOUTS, EvaluationPlan
+from sim.layout import get_layout
+from study.protocol import EVALUATION_LAYOUTS, EvaluationPlan, study_layouts
 
 GREEN_DEMO, GREEN_RANDOM, AMBER = 1.0, 0.95, 0.85  # the issue's fidelity badge thresholds
 
@@ -94,11 +94,12 @@ class Row:
     real_robot: bool = False
     evaluation: EvalCell | None = None
     trained: set[str] = field(default_factory=set)  # layouts with a policy at the study preset
+    evaluates: tuple[str, ...] = EVALUATION_LAYOUTS  # the study's layouts: what it evaluates
 
     @property
     def can_prepare(self) -> bool:
         """A policy in every evaluation layout, and no evaluation (or a failed one) yet."""
-        return set(EVALUATION_LAYOUTS) <= self.trained and (
+        return set(self.evaluates) <= self.trained and (
             self.evaluation is None or self.evaluation.status == "failed")
 
     def ready(self, layout: str) -> bool:
@@ -106,9 +107,10 @@ class Row:
         return kept >= needed
 
 
-def study_layouts(db: Session, study_id: int) -> list[str]:
+def chosen_layouts(db: Session, study_id: int) -> list[str]:
+    """The study's layouts in the protocol's order (the scene's and the evaluation's)."""
     opt = db.scalar(select(StudyOption).where(StudyOption.study_id == study_id))
-    return list(opt.layouts) if opt and opt.layouts else layout_names()
+    return list(study_layouts(opt.layouts if opt else None))
 
 
 def needed_per_layout(study: Study, layout: str) -> int:
@@ -119,12 +121,13 @@ def needed_per_layout(study: Study, layout: str) -> int:
 def grid(db: Session, study: Study, *, participant_id: int | None = None) -> tuple[list[str],
                                                                                list[Row]]:
     """The layouts and one row per participant (or only ``participant_id``'s)."""
-    layouts = study_layouts(db, study.id)
+    layouts = chosen_layouts(db, study.id)
     pq = select(Participant.id, Participant.code, Participant.consent_at).where(
         Participant.study_id == study.id).order_by(Participant.id)
     if participant_id is not None:
         pq = pq.where(Participant.id == participant_id)
-    rows = {pid: Row(pid, code, consent is not None) for pid, code, consent in db.execute(pq)}
+    rows = {pid: Row(pid, code, consent is not None, evaluates=tuple(layouts))
+            for pid, code, consent in db.execute(pq)}
     if not rows:
         return layouts, []
     ids = list(rows)
@@ -175,11 +178,13 @@ def grid(db: Session, study: Study, *, participant_id: int | None = None) -> tup
 
 def _evaluations(db: Session, rows: dict[int, Row], ids: list[int]) -> None:
     by_ev: dict[int, EvalCell] = {}
-    for ev_id, pid, status, order, opened, finished, error in db.execute(
+    for ev_id, pid, status, order, policies, opened, finished, error in db.execute(
             select(Evaluation.id, Evaluation.participant_id, Evaluation.status, Evaluation.order,
-                   Evaluation.opened_at, Evaluation.finished_at, Evaluation.error)
+                   Evaluation.policy_ids, Evaluation.opened_at, Evaluation.finished_at,
+                   Evaluation.error)
             .where(Evaluation.participant_id.in_(ids))):
-        total = len(EvaluationPlan(tuple(order)).episodes)
+        # the layouts it shows: its approved policies' (as services.evaluation.plan_of)
+        total = len(EvaluationPlan(tuple(order), study_layouts(policies)).episodes)
         cell = EvalCell(status, opened is not None, finished is not None, total, error=error)
         rows[pid].evaluation = by_ev[ev_id] = cell
     if not by_ev:

@@ -14,7 +14,7 @@ from sqlalchemy.orm import Session
 
 from server.models import Participant
 from server.scene.order import participant_order
-from server.services import demos, membership, studies, surveys
+from server.services import demos, studies, study_plan, surveys
 from study.protocol import DemonstrationPlan, Step
 from study.questionnaires import DEMO_INTERFACE
 
@@ -70,12 +70,6 @@ class DemoProgress:
                 f"demo {demo} of {self.plan.demos_per_scenario}")
 
 
-def asks(db: Session, study_id: int, questionnaire: str) -> bool:
-    """Whether the study asks ``questionnaire`` (the dashboard's choice; none stored: all)."""
-    chosen = membership.options(db, study_id=study_id).questionnaires
-    return chosen is None or questionnaire in chosen
-
-
 def load_demo_progress(db: Session, participant: Participant, *, record: bool = False
                        ) -> DemoProgress:
     """Progress of ``participant`` from their kept demos and survey answers; ``record``: also
@@ -84,11 +78,12 @@ def load_demo_progress(db: Session, participant: Participant, *, record: bool = 
     kept: dict[Step, int] = {}
     for d in demos.list_demos(db, participant_id=participant.id, kept=True):
         kept[(d.layout, d.scenario)] = kept.get((d.layout, d.scenario), 0) + 1
-    ask = asks(db, study.id, DEMO_INTERFACE.id)
+    ask = study_plan.asks(db, study_id=study.id, questionnaire=DEMO_INTERFACE.id)
     answered = not ask or any(r["participant"] == participant.code
                               and r["questionnaire"] == DEMO_INTERFACE.id
                               for r in surveys.answers_of_study(db, study.id))
-    plan = DemonstrationPlan(study.demos_per_scenario)
+    plan = DemonstrationPlan(study.demos_per_scenario,
+                             study_plan.chosen_layouts(db, study_id=study.id))
     order = participant_order(db, participant, record=record)
     if set(order) != set(plan.steps):  # a layout file changed its pairs since: the plan's order
         order = plan.steps

@@ -35,7 +35,7 @@ from server.scene.stage import Stage, build_stage
 from server.services import evaluation as service
 from sim.layout import get_layout
 from sim.robot import DT
-from study.protocol import EvaluationStep
+from study.protocol import EvaluationPlan, EvaluationStep
 from study.questionnaires import EVALUATION, PERSONALISATION_IMPORTANCE
 
 log = logging.getLogger(__name__)
@@ -45,18 +45,32 @@ HEAD_TURN = math.radians(35.0)  # one press of a look-left/right button
 HEAD_LIMIT = math.radians(105.0)  # about as far as a head and shoulders turn
 THANKS = ("**Thank you!** All your answers are saved. The experimenter will tell you what "
           "comes next; you can close this page now.")
+THANKS_WATCHED = ("**Thank you!** You have watched every robot. The experimenter will tell "
+                  "you what comes next; you can close this page now.")  # no questions asked
 PENDING = ("**Your next appointment is pending.** The experimenter will open it when it is "
            "time; until then there is nothing to do here. You can close this page.")
 INTRO = """\
-You will now watch a robot drive past you, several times, in a corridor and in a room. You stand
+You will now watch a robot drive past you, several times, {where}. You stand
 where the person stands. There are **three robots**, called Robot A, B and C; each one drives in
-its own way. You watch one robot in every situation, then answer three questions about it.
+its own way. You watch one robot in every situation{then}.
 
 - The view is from **your eyes**. *Look left* / *Look right* turn your head; *Overview* shows
   the whole floor.
 - *Watch again* replays the drive. Press **Next** when you have seen it.
 
 Your progress is saved: after a reload you continue where you were."""
+
+
+def intro_text(plan: EvaluationPlan) -> str:
+    """The introduction, naming the evaluation's layouts and the questions it asks."""
+    where = " and ".join(f"in a {name}" for name in plan.layouts)
+    then = ", then answer three questions about it" if plan.surveys else ""
+    return INTRO.format(where=where, then=then)
+
+
+def thanks_text(plan: EvaluationPlan) -> str:
+    """The closing screen's text: "answers are saved" only where the session asked some."""
+    return THANKS if plan.asks_answers else THANKS_WATCHED
 
 
 def route(client: viser.ClientHandle, db_url: str, participant_id: int, *,
@@ -127,6 +141,7 @@ class EvaluationSession:
         self.view, self.head = "eye", 0.0
         self.labels: dict[str, str] = {}
         self.speed, self.total = 1.0, 0
+        self.intro, self.thanks = INTRO, THANKS
         self._lock = threading.RLock()
 
     # -- start and steps ------------------------------------------------------------------------
@@ -140,7 +155,9 @@ class EvaluationSession:
         with session_scope(self.db_url) as db:
             ev = self._evaluation(db)
             self.labels, self.speed = dict(ev.labels), float(ev.playback_speed)
-            self.total = len(service.plan_of(ev).steps)
+            plan = service.plan_of(ev)
+            self.total = len(plan.steps)
+            self.intro, self.thanks = intro_text(plan), thanks_text(plan)
             finished = ev.finished_at is not None
             if not finished:
                 service.start_session(db, ev=ev)
@@ -153,7 +170,7 @@ class EvaluationSession:
         self.state = "intro"
         modal = self.client.gui.add_modal("Watching the robots")
         with modal:
-            self.client.gui.add_markdown(INTRO)
+            self.client.gui.add_markdown(self.intro)
             go = self.client.gui.add_button("Continue" if self._cursor() else "Start")
 
         @go.on_click
@@ -176,7 +193,8 @@ class EvaluationSession:
                 episode = None
                 if step is not None and step.kind == "episode":
                     ep = service.episode_for(db, ev, step)
-                    episode = (ep.id, np.asarray(ep.trajectory, np.float64)[:, 1:4])
+                    episode = (ep.id, np.asarray(ep.trajectory, np.float64)[:, 1:4],
+                               self._progress_text(step, plan))
             if step is None:
                 self._thanks()
             elif step.kind == "episode":
@@ -184,14 +202,13 @@ class EvaluationSession:
             else:
                 self._survey(step)
 
-    def _progress_text(self, step: EvaluationStep) -> str:
-        per = len(get_layout(step.layout).scenarios)
-        n_layouts = len(service.EVALUATION_LAYOUTS)
-        k = service.EVALUATION_LAYOUTS.index(step.layout) * per + step.scenario + 1
-        return (f"**{self.labels[step.condition]}**, situation {k} of {per * n_layouts}  \n"
+    def _progress_text(self, step: EvaluationStep, plan: EvaluationPlan) -> str:
+        k, n = plan.situation(step)  # of the evaluation's own layouts only
+        return (f"**{self.labels[step.condition]}**, situation {k} of {n}  \n"
                 f"Robot {step.position} of {len(self.labels)}")
 
-    def _episode(self, step: EvaluationStep, episode_id: int, poses: np.ndarray) -> None:
+    def _episode(self, step: EvaluationStep, episode_id: int, poses: np.ndarray,
+                 title: str) -> None:
         layout = get_layout(step.layout)
         scenario = layout.scenario(step.scenario)
         if self.place != (step.layout, step.scenario):
@@ -202,7 +219,7 @@ class EvaluationSession:
         if self.panel is None:
             self.panel = self._build_panel()
         self.episode_id, self.poses = episode_id, poses
-        self.panel.title.content = self._progress_text(step)
+        self.panel.title.content = title
         self.panel.progress.value = 100.0 * self.cursor / self.total
         self.head = 0.0
         self._set_view(self.view)
@@ -333,7 +350,7 @@ class EvaluationSession:
         self._teardown_stage()
         self.panel = None
         self.state = "done"
-        screens.message(self.client, "Thank you", THANKS)
+        screens.message(self.client, "Thank you", self.thanks)
 
     def _stop_player(self) -> None:
         if self.player is not None:

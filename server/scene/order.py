@@ -1,7 +1,8 @@
 """The order of a participant's demonstration pairs, from the study's design (issue 18 item 9).
 
-``fixed``: the seed paper's protocol, the layouts of :data:`study.protocol.DEMO_LAYOUTS` and
-each layout's pairs in the order of its file. ``counterbalanced``: over enrolment order, the
+``fixed``: the seed paper's protocol, the study's layouts (:func:`study.protocol.study_layouts`:
+every layout of :data:`study.protocol.DEMO_LAYOUTS` unless the study chose some) and each
+layout's pairs in the order of its file. ``counterbalanced``: over enrolment order, the
 pairs of each layout follow the rows of a balanced Latin square (Williams design: every pair in
 every position, and every pair directly before every other, equally often over a block of
 rows), and the layouts' own order follows a balanced Latin square too, changing once a block
@@ -30,6 +31,7 @@ from server.models.scene_order import (
     StudySceneOrder,
 )
 from server.services.evaluation import enrolment_rank
+from server.services.study_plan import chosen_layouts
 from sim.layout import get_layout
 from study.conditions import OrderDesign
 from study.protocol import DEMO_LAYOUTS, Step
@@ -57,7 +59,8 @@ def balanced_latin_square(n: int) -> list[tuple[int, ...]]:
 def pair_order(design: str, rank: int, layouts: tuple[str, ...] = DEMO_LAYOUTS
                ) -> tuple[Step, ...]:
     """Every (layout, scenario) pair in the order the participant of enrolment ``rank``
-    (0 = the study's first) works through them under ``design``."""
+    (0 = the study's first) works through them under ``design``; ``layouts``: the study's, in
+    order (the counterbalancing balances over these only)."""
     design = OrderDesign(design)
     if isinstance(rank, bool) or not isinstance(rank, int) or rank < 0:
         raise ValueError(f"the enrolment rank must be an integer >= 0, got {rank!r}")
@@ -87,7 +90,7 @@ def participant_order(db: Session, participant: Participant, *, record: bool = F
     if row is not None:
         return tuple((str(lay), int(sid)) for lay, sid in row.steps)
     design, rank = study_design(db, participant.study_id), enrolment_rank(db, participant)
-    steps = pair_order(design, rank)
+    steps = pair_order(design, rank, chosen_layouts(db, study_id=participant.study_id))
     if record:
         db.add(ParticipantSceneOrder(participant_id=participant.id, design=design, rank=rank,
                                      steps=[list(s) for s in steps]))

@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from sqlalchemy import delete, func, select
-from sqlalchemy.orm import Session
+from sqlalchemy.orm import Session, object_session
 
 from server.db import session_scope
 from server.errors import Conflict, Invalid, NotFound
@@ -41,10 +41,11 @@ from server.models.evaluation import (
 )
 from server.services import sessions
 from server.services.audit import audit
+from server.services.study_plan import asks, chosen_layouts
 from server.settings import Settings
 from sim.layout import layout_hash
 from study.conditions import LABELS, Condition, condition_order, parse_order_design
-from study.protocol import EVALUATION_LAYOUTS, EvaluationPlan, EvaluationStep
+from study.protocol import EvaluationPlan, EvaluationStep, study_layouts
 from study.questionnaires import (
     EVALUATION,
     PERSONALISATION_IMPORTANCE,
@@ -113,11 +114,8 @@ def policy_path(settings: Settings, policy: Policy) -> Path:
 def _sha256(path: Path) -> str | None:
     if not path.exists():
         return None
-    h = hashlib.sha256()
     with path.open("rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
+        return hashlib.file_digest(f, "sha256").hexdigest()
 
 
 def policy_provenance(settings: Settings, policy: Policy) -> dict[str, Any]:
@@ -143,13 +141,16 @@ def default_policy(db: Session, participant: Participant, layout: str) -> Policy
 
 def _approved(db: Session, settings: Settings, participant: Participant,
               policy_ids: dict[str, int]) -> dict[str, int]:
-    unknown = sorted(set(policy_ids) - set(EVALUATION_LAYOUTS))
+    # The evaluation shows the study's layouts; the approved policies' keys record them
+    # (:func:`plan_of` reads them back), so no other column is needed.
+    layouts = chosen_layouts(db, study_id=participant.study_id)
+    unknown = sorted(set(policy_ids) - set(layouts))
     if unknown:
         raise Invalid(f"policy_ids: unknown layout(s) {', '.join(unknown)}; the evaluation "
-                      f"shows {', '.join(EVALUATION_LAYOUTS)}")
+                      f"shows {', '.join(layouts)}")
     out = {}
     # the named policies first: a wrong id is reported before a missing default
-    for layout in sorted(EVALUATION_LAYOUTS, key=lambda name: name not in policy_ids):
+    for layout in sorted(layouts, key=lambda name: name not in policy_ids):
         if layout in policy_ids:
             policy = db.get(Policy, policy_ids[layout])
             if policy is None or policy.participant_id != participant.id:
@@ -168,7 +169,7 @@ def _approved(db: Session, settings: Settings, participant: Participant,
                     f"once it is trained, or name a policy in policy_ids")
         load_policy(settings, policy)  # a 409 now, not a failed task later
         out[layout] = policy.id
-    return {layout: out[layout] for layout in EVALUATION_LAYOUTS}
+    return {layout: out[layout] for layout in layouts}
 
 
 # -- preparation and the queue task --------------------------------------------------------------
@@ -213,8 +214,17 @@ def prepare(db: Session, settings: Settings, *, participant: Participant,
     return ev
 
 
-def plan_of(ev: Evaluation) -> EvaluationPlan:
-    return EvaluationPlan(tuple(ev.order))
+def plan_of(ev: Evaluation, db: Session | None = None) -> EvaluationPlan:
+    """The evaluation's plan: its order, its approved policies' layouts, and the
+    questionnaires its study asks. (decision) Those are read from the study's options, not
+    recorded at preparation: the options are set when the study is created."""
+    db = db if db is not None else object_session(ev)
+    assert db is not None, "plan_of needs the evaluation's session (its study's options)"
+    study_id = db.scalar(select(Participant.study_id).where(Participant.id == ev.participant_id))
+    return EvaluationPlan(tuple(ev.order), study_layouts(ev.policy_ids),
+                          surveys=asks(db, study_id=study_id, questionnaire=EVALUATION.id),
+                          final=asks(db, study_id=study_id,
+                                     questionnaire=PERSONALISATION_IMPORTANCE.id))
 
 
 def _controller(settings: Settings, db: Session, ev: Evaluation, condition: str, layout: str):
@@ -239,7 +249,7 @@ def compute_episodes(settings: Settings, evaluation_id: int) -> str:
         ev = db.get(Evaluation, evaluation_id)
         if ev is None:
             return "gone"  # withdrawn before the task ran
-        steps = plan_of(ev).episodes
+        steps = plan_of(ev, db).episodes
     cache: dict[tuple[str, str], tuple[Any, dict]] = {}
     try:
         for step in steps:
@@ -369,19 +379,30 @@ def record_view(db: Session, *, ev: Evaluation, episode: EvaluationEpisode, view
 
 
 def advance(db: Session, *, ev: Evaluation, at: int) -> int:
-    """Past episode step ``at`` (committed). A second tab's stale click changes nothing."""
-    step = plan_of(ev).steps[at] if at < len(plan_of(ev).steps) else None
+    """Past episode step ``at`` (committed). A second tab's stale click changes nothing. Past
+    the last step (a study that asks no questionnaire in it) the session is finished."""
+    steps = plan_of(ev, db).steps
+    step = steps[at] if at < len(steps) else None
     if ev.cursor == at and step is not None and step.kind == "episode":
         ev.cursor = at + 1
+        if ev.cursor == len(steps):
+            _finish(db, ev)
         db.commit()
     return ev.cursor
+
+
+def _finish(db: Session, ev: Evaluation) -> None:
+    ev.finished_at = utcnow()
+    if ev.session_id is not None:
+        sessions.end_session(db, participant=db.get(Participant, ev.participant_id),
+                             session_id=ev.session_id)
 
 
 def submit_rating(db: Session, *, ev: Evaluation, at: int, answers: dict[str, int],
                   actor: str | None = None) -> EvaluationRating:
     """Store the answers of survey step ``at`` (a condition's Q1-Q3, or the final
     questionnaire) with the rating's context, and move past it, in one commit."""
-    plan = plan_of(ev)
+    plan = plan_of(ev, db)
     if ev.cursor != at or at >= len(plan.steps) or plan.steps[at].kind == "episode":
         raise Conflict("these answers are not the ones the session asks for now (answered in "
                        "another tab?); reload the page")
@@ -412,10 +433,7 @@ def submit_rating(db: Session, *, ev: Evaluation, at: int, answers: dict[str, in
                 for r in responses])
     ev.cursor = at + 1
     if ev.cursor == len(plan.steps):
-        ev.finished_at = utcnow()
-        if ev.session_id is not None:
-            sessions.end_session(db, participant=db.get(Participant, ev.participant_id),
-                                 session_id=ev.session_id)
+        _finish(db, ev)
     audit(db, actor=actor or f"participant:{ev.participant_id}", action="evaluation.rate",
           record_type="evaluation_rating", record_id=rating.id,
           detail={"questionnaire": q.id, "position": step.position})

@@ -212,8 +212,9 @@ def reapply_withdrawal(db: Session, *, record: WithdrawalRecord, settings: Setti
 
 def progress(db: Session, *, participant: Participant) -> dict:
     """Where a participant stands: kept and discarded demos per layout and scenario (the study's
-    layouts, and any other they drew in), the questionnaires answered, the demographics."""
-    from study.protocol import DEMO_LAYOUTS
+    layouts, in order), the questionnaires answered, the demographics."""
+    from server.services.membership import options
+    from study.protocol import study_layouts
 
     need = participant.study.demos_per_scenario
     counts: dict[tuple[str, int, bool], int] = {
@@ -221,13 +222,18 @@ def progress(db: Session, *, participant: Participant) -> dict:
             select(Demonstration.layout, Demonstration.scenario, Demonstration.kept,
                    func.count()).where(Demonstration.participant_id == participant.id)
             .group_by(Demonstration.layout, Demonstration.scenario, Demonstration.kept))}
-    layouts = list(DEMO_LAYOUTS) + sorted({k[0] for k in counts} - set(DEMO_LAYOUTS))
+    chosen = options(db, study_id=participant.study_id).layouts
+    layouts = list(study_layouts(chosen))
+    if not chosen:
+        # (decision) A study that chose no layouts also lists any other layout drawn in (a
+        # file renamed since), as before; one that chose some counts only those: its plan.
+        layouts += sorted({k[0] for k in counts} - set(layouts))
     out = []
     for name in layouts:
         try:
             n_scenarios = len(get_layout(name).scenarios)
         except LayoutError:  # a layout file removed since: its scenarios as drawn
-            n_scenarios = 1 + max(k[1] for k in counts if k[0] == name)
+            n_scenarios = 1 + max((k[1] for k in counts if k[0] == name), default=-1)
         scenarios = [{"scenario": s, "kept": counts.get((name, s, True), 0),
                       "discarded": counts.get((name, s, False), 0)} for s in range(n_scenarios)]
         for s in scenarios:
