@@ -23,6 +23,7 @@ from fastapi.openapi.utils import get_openapi
 from fastapi.routing import iter_route_contexts
 
 from server import errors
+from sim.layout import get_layout, layout_names
 
 ERROR = {"$ref": "#/components/schemas/ErrorPublic"}
 VALIDATION_ERROR = {"$ref": "#/components/schemas/ValidationErrorPublic"}
@@ -193,14 +194,37 @@ def complete(schema: dict[str, Any],
     return schema
 
 
+# Request bodies whose ``layout`` must name an available layout (the services refuse any other
+# with 422), and whose ``scenario`` must be one of its scenarios.
+LAYOUT_BODIES = ("StrokeCreate", "JobCreate")
+
+
+def layout_constraints(schema: dict[str, Any]) -> dict[str, Any]:
+    """The layouts available now as schema constraints (issue 19 item 12): ``layout`` of the
+    request bodies an ``enum`` of their names, ``scenario`` at most the largest scenario id.
+    (decision) Built with the document, not at import: a lab's own layouts
+    (``NAVSTUDY_LAYOUT_DIR``) count, and a scenario id valid in one layout but not in another
+    stays the service's 422 with its reason (JSON Schema cannot tie the two fields here)."""
+    names = layout_names()
+    top = max((s.id for name in names for s in get_layout(name).scenarios), default=0)
+    components = schema.get("components", {}).get("schemas", {})
+    for model in LAYOUT_BODIES:
+        props = components.get(model, {}).get("properties", {})
+        if "layout" in props:
+            props["layout"]["enum"] = names
+        if "scenario" in props:
+            props["scenario"]["maximum"] = top
+    return schema
+
+
 def document_errors(app: FastAPI) -> None:
     """Serve the completed document at /openapi.json (built once, on first use)."""
 
     def openapi() -> dict[str, Any]:
         if app.openapi_schema is None:
-            app.openapi_schema = complete(get_openapi(
+            app.openapi_schema = layout_constraints(complete(get_openapi(
                 title=app.title, version=app.version, description=app.description,
-                routes=app.routes, tags=app.openapi_tags), route_statuses(app))
+                routes=app.routes, tags=app.openapi_tags), route_statuses(app)))
         return app.openapi_schema
 
     app.openapi = openapi  # type: ignore[method-assign]

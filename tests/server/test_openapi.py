@@ -75,6 +75,30 @@ def test_server_side_rules_are_schema_constraints(server):
     assert lifetime["exclusiveMinimum"] == 0 and lifetime["maximum"] == 3650
 
 
+def test_layout_names_and_scenario_ids_are_schema_constraints(server):
+    """The layouts available are an enum of the stroke's and the training job's ``layout``,
+    the largest scenario id the stroke's ``scenario`` maximum; and the server refuses what the
+    document rules out (422 with its reason), so the constraint tells the truth."""
+    from sim.layout import get_layout, layout_names
+
+    schema = server.client.get("/openapi.json").json()["components"]["schemas"]
+    names = layout_names()
+    assert names == ["corridor", "room"]
+    assert schema["StrokeCreate"]["properties"]["layout"]["enum"] == names
+    assert schema["JobCreate"]["properties"]["layout"]["enum"] == names
+    top = max(s.id for n in names for s in get_layout(n).scenarios)
+    assert schema["StrokeCreate"]["properties"]["scenario"]["maximum"] == top == 3
+    p = server.participant(server.study()["id"])
+    stroke = server.strokes[0].model_dump()
+    for bad, field in (({"layout": "kitchen"}, "layout"), ({"scenario": top + 1}, "scenario")):
+        r = server.client.post(f"{API}/participants/{p.id}/demonstrations",
+                               json={**stroke, **bad}, headers=p.headers)
+        assert r.status_code == 422 and field in r.text.lower(), r.text
+    r = server.client.post(f"{API}/participants/{p.id}/training-jobs",
+                           json={"layout": "kitchen"}, headers=server.exp)
+    assert r.status_code == 422 and "kitchen" in r.text, r.text
+
+
 def test_docs_and_redoc_work_offline(server):
     for page in ("/docs", "/redoc"):
         html = server.client.get(page).text
