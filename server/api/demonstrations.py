@@ -31,7 +31,8 @@ async def submit_demo(participant_id: int, stroke: StrokeCreate, db: SessionDep,
 
     def begin():
         participant = participants.get_participant(db, participant_id)
-        demos.begin_submission(db, participant=participant, session_id=session_id)
+        demos.begin_submission(db, participant=participant, layout=stroke.layout,
+                               session_id=session_id)
         return participant
 
     participant = await run_in_threadpool(begin)

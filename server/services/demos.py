@@ -32,10 +32,12 @@ from demos.stroke import Stroke
 from demos.transitions import Transitions
 from server.errors import Invalid
 from server.models import Demonstration, Participant
+from server.models.membership import StudyOption
 from server.services.audit import audit
 from server.services.lookup import get_or_404
 from server.services.sessions import get_session
 from sim.layout import layout_hash
+from study.protocol import study_layouts
 
 
 class DemoRejectedError(Invalid):
@@ -176,14 +178,25 @@ async def process_async(stroke: Stroke, *, processes: int | None = None) -> tupl
     return _processed(await asyncio.wrap_future(pool.submit(_process, data)))
 
 
-def begin_submission(db: Session, *, participant: Participant,
+def begin_submission(db: Session, *, participant: Participant, layout: str,
                      session_id: int | None = None) -> None:
     """What a stroke is checked against before its processing: the session it names is the
-    participant's. Then the connection is handed back: under load the strokes waiting for the
-    processing pool held every connection of the engine (issue 19, item 14). Loaded rows stay
-    usable (expire_on_commit=False); nothing has been written yet."""
+    participant's, and its layout is one the study collects demonstrations in. Then the
+    connection is handed back: under load the strokes waiting for the processing pool held
+    every connection of the engine (issue 19, item 14). Loaded rows stay usable
+    (expire_on_commit=False); nothing has been written yet."""
     if session_id is not None:
         get_session(db, session_id, participant=participant)
+    # (decision) a study that chose its layouts takes demonstrations in those only (a stroke
+    # elsewhere would be stored but never counted, trained or evaluated); one that chose none
+    # takes any layout, and an unknown one is the processing's 422
+    picked = db.scalar(select(StudyOption.layouts).where(
+        StudyOption.study_id == participant.study_id))  # (membership.options' row)
+    if picked:
+        chosen = study_layouts(picked)
+        if layout not in chosen:
+            raise Invalid(f"layout: this study collects demonstrations in "
+                          f"{', '.join(chosen)} only, not {layout!r}")
     db.commit()
 
 
@@ -215,7 +228,7 @@ def submit_demo(db: Session, *, participant: Participant, stroke: Stroke,
     processing (what `navstudy bench api` subtracts from a request's latency). The REST
     endpoint runs the same three steps with :func:`process_async` in the middle.
     """
-    begin_submission(db, participant=participant, session_id=session_id)
+    begin_submission(db, participant=participant, layout=stroke.layout, session_id=session_id)
     t0 = time.perf_counter()
     try:
         processed = process(stroke, processes=processes)

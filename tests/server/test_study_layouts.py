@@ -90,6 +90,27 @@ def test_a_room_only_study_demonstrates_and_counts_the_room_only(srv: Server) ->
     assert [lay["layout"] for lay in rest.json()["layouts"]] == ["corridor", "room"]
 
 
+def test_a_room_only_study_refuses_a_corridor_stroke(srv: Server) -> None:
+    """A stroke in a layout the study did not choose is a 422 naming the study's layouts, and
+    nothing is stored; a study without a choice takes both."""
+    from demos.personas import persona_strokes
+
+    corridor = persona_strokes("front-curve", "corridor")[0]
+    study = srv.study("room only, REST")
+    choose(srv, study["id"], layouts=["room"])
+    p = srv.participant(study["id"])
+    r = srv.client.post(f"{API}/participants/{p.id}/demonstrations",
+                        json=corridor.model_dump(), headers=p.headers)
+    assert r.status_code == 422, r.text
+    assert r.json()["detail"] == ("layout: this study collects demonstrations in room only, "
+                                  "not 'corridor'")
+    assert srv.client.get(f"{API}/participants/{p.id}/demonstrations",
+                          headers=p.headers).json() == []
+    assert srv.demo(p, srv.strokes[0])["layout"] == "room"
+    other = srv.participant(srv.study("default, REST")["id"])
+    assert srv.demo(other, corridor)["layout"] == "corridor"
+
+
 def test_a_counterbalanced_room_only_study_balances_over_the_room(srv: Server) -> None:
     study = srv.study("room, balanced", scene_order="counterbalanced")
     choose(srv, study["id"], layouts=["room"])
