@@ -13,23 +13,34 @@ from viser._gui_handles import GuiModalHandle  # not re-exported by viser 1.1.1
 
 from demos.processing import GOAL_TOLERANCE
 from server.scene.scene_math import SPEED_DOWN_KEY, SPEED_KEYS, SPEED_STEP, SPEED_UP_KEY
-from study.protocol import DemonstrationPlan
+from study.protocol import DEMO_LAYOUTS, DemonstrationPlan
 from study.questionnaires import LIKERT, Questionnaire
 
 _SLOW, _FAST = min(SPEED_KEYS, key=SPEED_KEYS.get), max(SPEED_KEYS, key=SPEED_KEYS.get)
 
-CONSENT_TEXT = f"""\
+def consent_text(layouts: tuple[str, ...] = DEMO_LAYOUTS, *, questions: bool = True) -> str:
+    """The default consent text (a study without its own), true to the study's plan: the
+    layouts it demonstrates in, its number of situations, and the closing questions only
+    where the study asks them."""
+    where = " and of ".join(f"a {name}" for name in layouts)
+    situations = len(DemonstrationPlan(layouts=layouts).steps)
+    ask = " and answer three short questions at the end" if questions else ""
+    stored = "drawings and answers" if questions else "drawings"
+    return f"""\
 **How should a robot move around people?** In this study you show a robot how it should drive
-past a person, by drawing its path and speed on the floor of a corridor and of a room.
+past a person, by drawing its path and speed on the floor of {where}.
 
 - It takes about 20-30 minutes. You will draw a few paths for each of
-  {len(DemonstrationPlan().steps)} situations and answer three short questions at the end.
-- We store your drawings and answers under a pseudonymous participant code, never your name.
+  {situations} situations{ask}.
+- We store your {stored} under a pseudonymous participant code, never your name.
   They are used to train a robot navigation policy and for scientific publications.
 - Taking part is voluntary. You can stop at any time and ask the experimenter to delete all
   your data (withdrawal), without giving a reason.
 
 Do you agree to take part?"""
+
+
+CONSENT_TEXT = consent_text()  # the seed paper's plan: corridor and room, closing questions
 
 INSTRUCTIONS_TEXT = f"""\
 You will see a **robot** (dark disc, white mark at its front), a **person** (coloured figure,
@@ -92,12 +103,14 @@ def session_code(client: viser.ClientHandle, on_code: Callable[[str], None],
 
 
 def consent(client: viser.ClientHandle, on_agree: Callable[[], None],
-            on_decline: Callable[[], None], *, text: str = "") -> GuiModalHandle:
+            on_decline: Callable[[], None], *, text: str = "",
+            default: str = CONSENT_TEXT) -> GuiModalHandle:
     """The consent screen: the study's own ``text`` (set on the dashboard) when it has one,
-    else :data:`CONSENT_TEXT`; the buttons are the same either way."""
+    else ``default`` (:func:`consent_text` of the study's plan); the buttons are the same
+    either way."""
     modal = client.gui.add_modal("Consent")
     with modal:
-        client.gui.add_markdown(text.strip() or CONSENT_TEXT)
+        client.gui.add_markdown(text.strip() or default)
         agree = client.gui.add_button("I agree", color="green")
         decline = client.gui.add_button("I do not agree", color="gray")
 

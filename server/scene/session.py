@@ -33,7 +33,7 @@ from server.scene.panel import (
 from server.scene.player import EpisodePlayer
 from server.scene.scene_math import DEFAULT_SPEED, VIEWS
 from server.scene.stage import Stage, build_stage, mark_problems
-from server.services import demos, membership, participants, sessions, surveys
+from server.services import demos, membership, participants, sessions, study_plan, surveys
 from sim.layout import get_layout
 from sim.robot import DT
 from study.questionnaires import DEMO_INTERFACE
@@ -90,7 +90,12 @@ class DemoSession:
             self.state = "consent"
             with session_scope(self.db_url) as db:  # the study's own text, when it has one
                 text = membership.options(db, study_id=participant.study_id).consent_text
-            screens.consent(self.client, self._agreed, self._declined, text=text)
+                default = screens.consent_text(
+                    study_plan.chosen_layouts(db, study_id=participant.study_id),
+                    questions=study_plan.asks(db, study_id=participant.study_id,
+                                              questionnaire=DEMO_INTERFACE.id))
+            screens.consent(self.client, self._agreed, self._declined, text=text,
+                            default=default)
         else:
             self._after_consent(show_instructions=True)
 

@@ -215,3 +215,17 @@ def test_an_evaluation_asks_only_the_chosen_questionnaires(srv: Server) -> None:
         assert plan.situation(plan.episodes[7]) == (8, 8)
         assert "in a corridor and in a room" in intro_text(plan)
         assert "three questions" in intro_text(plan) and thanks_text(plan) == THANKS
+
+
+def test_the_default_consent_text_tells_the_study_s_plan() -> None:
+    """A study without its own consent text gets the default, true to its plan: a room-only
+    study without the closing questionnaire is told of a room, 4 situations and no questions."""
+    from server.scene.screens import CONSENT_TEXT, consent_text
+
+    assert "the floor of a corridor and of a room." in CONSENT_TEXT
+    assert "8 situations and answer three short questions at the end." in CONSENT_TEXT
+    assert "your drawings and answers" in CONSENT_TEXT
+    room = consent_text(("room",), questions=False)
+    assert "the floor of a room." in room and "corridor" not in room
+    assert "4 situations." in room and "questions" not in room
+    assert "your drawings under" in room and "answers" not in room
