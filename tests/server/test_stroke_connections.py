@@ -32,14 +32,20 @@ def test_a_stroke_of_a_session_in_processing_holds_no_database_connection(tmp_pa
     _check(tmp_path, strokes, monkeypatch, with_session=True)
 
 
-def _check(tmp_path, strokes, monkeypatch, *, with_session: bool):
+def _app_with_participant(tmp_path, *, processes: int):
+    """An app on a new SQLite database, and one participant's id and invite token."""
     settings = Settings(data_dir=tmp_path, database_url=None, redis_url=None,
-                        stroke_processes=0)
-    client = TestClient(create_app(settings))
+                        stroke_processes=processes)
+    app = create_app(settings)  # (migrates the new database)
     with session_scope(settings.db_url) as db:
-        study = create_study(db, name="connections", actor="test")
+        study = create_study(db, name="strokes", actor="test")
         participant, token = create_participant(db, study_id=study.id, actor="test")
-        pid = participant.id
+        return settings, app, participant.id, token
+
+
+def _check(tmp_path, strokes, monkeypatch, *, with_session: bool):
+    settings, app, pid, token = _app_with_participant(tmp_path, processes=0)
+    client = TestClient(app)
     started, release = threading.Event(), threading.Event()
     real = demos._process  # the processing itself (here in a request thread: no pool)
 
@@ -82,13 +88,7 @@ def test_strokes_waiting_for_the_pool_hold_no_worker_thread(tmp_path, strokes):
 
     import anyio
 
-    settings = Settings(data_dir=tmp_path, database_url=None, redis_url=None,
-                        stroke_processes=1)
-    app = create_app(settings)  # (migrates the new database)
-    with session_scope(settings.db_url) as db:
-        study = create_study(db, name="threads", actor="test")
-        participant, token = create_participant(db, study_id=study.id, actor="test")
-        pid = participant.id
+    _, app, pid, token = _app_with_participant(tmp_path, processes=1)
     manager = multiprocessing.Manager()
     gate = manager.Event()
     pool = demos._pool_for(1)
@@ -131,13 +131,8 @@ def test_a_request_looks_its_token_up_once(tmp_path, strokes, monkeypatch):
     token lookup per request, where a stroke made three (plus the participant row by key)."""
     from server.services import accounts
 
-    settings = Settings(data_dir=tmp_path, database_url=None, redis_url=None,
-                        stroke_processes=0)
-    client = TestClient(create_app(settings))
-    with session_scope(settings.db_url) as db:
-        study = create_study(db, name="lookups", actor="test")
-        participant, token = create_participant(db, study_id=study.id, actor="test")
-        pid = participant.id
+    _, app, pid, token = _app_with_participant(tmp_path, processes=0)
+    client = TestClient(app)
     calls: list[str] = []
     for name in ("principal_for_token", "experimenter_for_token"):
         real = getattr(accounts, name)
