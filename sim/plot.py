@@ -56,6 +56,18 @@ def draw_scenario(ax: Axes, scenario: Scenario) -> None:
     ax.plot(*scenario.goal, marker="^", color="green", ms=10)
 
 
+def pose_labels(layout: Layout) -> list[tuple[float, float, str]]:
+    """Where each scenario's robot start and goal are, as ``(x, y, "start 0, 2")`` labels: one
+    per place, naming every scenario that starts (or ends) there, so that the rendered layout
+    tells which start belongs to which pair (the room's pairs 0 and 2 share theirs)."""
+    places: dict[tuple[str, float, float], list[int]] = {}
+    for sc in layout.scenarios:
+        for kind, (x, y) in (("start", sc.robot_start[:2]), ("goal", sc.goal)):
+            places.setdefault((kind, round(float(x), 3), round(float(y), 3)), []).append(sc.id)
+    return [(x, y, f"{kind} {', '.join(map(str, ids))}")
+            for (kind, x, y), ids in places.items()]
+
+
 def render_layouts(layouts: list[Layout], out: str | Path) -> Path:
     """One panel per layout with all its scenarios; writes a PNG and returns its path."""
     out = Path(out)
@@ -67,6 +79,9 @@ def render_layouts(layouts: list[Layout], out: str | Path) -> Path:
         draw_layout(ax, layout)
         for sc in layout.scenarios:
             draw_scenario(ax, sc)
+        for x, y, text in pose_labels(layout):
+            ax.annotate(text, (x, y), xytext=(6, 6), textcoords="offset points", fontsize=7,
+                        color="green" if text.startswith("goal") else "black")
         ax.set_title(f"{layout.name}: {len(layout.scenarios)} scenarios")
         ax.set_xlabel("x [m]")
         ax.set_ylabel("y [m]")

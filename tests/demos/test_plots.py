@@ -42,3 +42,23 @@ def test_figures_drawn_in_threads_at_once(tmp_path: Path) -> None:
         paths = list(pool.map(draw, range(8)))
     for p in paths:
         assert p.read_bytes()[:8] == PNG and p.stat().st_size > 10_000
+
+
+def test_the_rendered_layouts_say_which_start_and_goal_is_whose() -> None:
+    """Every robot start and goal is labelled with the scenarios (pairs) that use it; where
+    pairs share one (the room's 0 and 2), one label names both."""
+    from sim.plot import pose_labels
+
+    room = get_layout("room")
+    labels = {text: (x, y) for x, y, text in pose_labels(room)}
+    starts = sorted(t for t in labels if t.startswith("start"))
+    goals = sorted(t for t in labels if t.startswith("goal"))
+    assert starts == ["start 0, 2", "start 1", "start 3"]
+    assert goals == ["goal 0, 2", "goal 1", "goal 3"]
+    by_id = {sc.id: sc for sc in room.scenarios}
+    assert labels["start 1"] == tuple(by_id[1].robot_start[:2])
+    assert labels["goal 3"] == tuple(by_id[3].goal)
+    corridor = [t for _, _, t in pose_labels(get_layout("corridor"))]
+    named = sorted(int(i) for t in corridor if t.startswith("start")
+                   for i in t.split(" ", 1)[1].split(", "))
+    assert named == [0, 1, 2, 3]  # every pair's start is named once
