@@ -14,6 +14,7 @@ half-stored demonstration, and every demonstration it answered 201 for is in the
 from __future__ import annotations
 
 import csv
+import io
 import os
 import signal
 import socket
@@ -51,10 +52,12 @@ from server.models import (
 )
 from server.services.demos import DemoSummary, submit_demo, unpack_transitions
 from server.services.participants import create_participant
+from server.services.storage import file_data
 from server.services.studies import create_study
 from server.services.training import cancel_job, create_job, get_job, job_dir, orphaned_jobs
 from server.settings import Settings
 from server.worker import enqueue_job
+from trainer.rundir import RunFile
 
 
 def make_settings(tmp_path: Path) -> Settings:
@@ -96,6 +99,11 @@ def metric_rows(settings: Settings, job_id: int) -> list[tuple[int, dict]]:
             select(EpochMetric).where(EpochMetric.job_id == job_id).order_by(EpochMetric.id))]
 
 
+def stored_checkpoint(settings: Settings, job_id: int) -> bytes | None:
+    with session_scope(settings.db_url) as db:
+        return file_data(db, job_id, RunFile.CHECKPOINT)
+
+
 def load_checkpoint(path: Path) -> dict:
     return torch.load(path, map_location="cpu", weights_only=False)
 
@@ -121,8 +129,9 @@ def test_killed_worker_resumes_from_its_checkpoint(tmp_path: Path) -> None:
 
     first = start_worker(tmp_path, "worker1")
     with running(first):
-        wait_for(lambda: job_state(settings, job_id).epoch >= 2 and ckpt.exists(), timeout=120,
-                 what="the first worker to report epoch 2 with a checkpoint", procs=[first],
+        wait_for(lambda: job_state(settings, job_id).epoch >= 2 and stored_checkpoint(settings, job_id),
+                 timeout=120, what="the first worker to report epoch 2 with a stored checkpoint",
+                 procs=[first],
                  interval=0.2)
         first.kill9()
     before = job_state(settings, job_id)
@@ -130,7 +139,12 @@ def test_killed_worker_resumes_from_its_checkpoint(tmp_path: Path) -> None:
     assert before.worker == f"{host}:{first.pid}", before
     with session_scope(settings.db_url) as db:
         assert job_id in orphaned_jobs(db), "a job whose worker was killed is not orphaned"
-    state = load_checkpoint(ckpt)
+    # the checkpoint the next worker resumes from is the stored one: the run writes its file,
+    # then stores it, so a kill between the two leaves the file one checkpoint ahead of the
+    # database, and that checkpoint's epochs are replayed
+    stored = stored_checkpoint(settings, job_id)
+    assert stored is not None, "no checkpoint was stored before the kill"
+    state = torch.load(io.BytesIO(stored), map_location="cpu", weights_only=False)
     ck_epoch, ck_steps, ck_history = state["epoch"], state["env_steps"], state["history"]
     assert 1 <= ck_epoch < EPOCHS, f"the kill came too late (checkpoint at epoch {ck_epoch})"
     assert len(ck_history) == ck_epoch
