@@ -129,10 +129,10 @@ def test_killed_worker_resumes_from_its_checkpoint(tmp_path: Path) -> None:
 
     first = start_worker(tmp_path, "worker1")
     with running(first):
-        wait_for(lambda: job_state(settings, job_id).epoch >= 2 and stored_checkpoint(settings, job_id),
-                 timeout=120, what="the first worker to report epoch 2 with a stored checkpoint",
-                 procs=[first],
-                 interval=0.2)
+        wait_for(lambda: (job_state(settings, job_id).epoch >= 2
+                          and stored_checkpoint(settings, job_id)), timeout=120,
+                 what="the first worker to report epoch 2 with a stored checkpoint",
+                 procs=[first], interval=0.2)
         first.kill9()
     before = job_state(settings, job_id)
     assert before.status == "running", before
