@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
 from pathlib import Path
 
 from fastapi import FastAPI
@@ -11,6 +13,7 @@ from starlette.concurrency import run_in_threadpool
 
 from server.api import router
 from server.dashboard import mount as mount_dashboard
+from server.db import WalCheckpointer, sqlite_file
 from server.errors import install_handlers
 from server.guards import RequestGuard
 from server.migrate import upgrade
@@ -28,7 +31,21 @@ def create_app(settings: Settings | None = None, *, migrate: bool = True) -> Fas
     if migrate:
         upgrade(settings.db_url)
     # /docs and /redoc are our own pages on vendored assets (they work offline)
+
+    @asynccontextmanager
+    async def lifespan(_app: FastAPI) -> AsyncIterator[None]:
+        # a SQLite file's WAL is checkpointed by a thread, not by the request that commits
+        # (server.db.WalCheckpointer)
+        checkpointer = (WalCheckpointer(settings.db_url).start()
+                        if sqlite_file(settings.db_url) else None)
+        try:
+            yield
+        finally:
+            if checkpointer is not None:
+                await run_in_threadpool(checkpointer.stop)
+
     app = FastAPI(title="navstudy", version="0.1.0", docs_url=None, redoc_url=None,
+                  lifespan=lifespan,
                   description="Personalised robot-navigation user studies: studies, "
                               "participants, demonstrations, training, policies, surveys.")
     app.state.settings = settings
