@@ -9,6 +9,7 @@ import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 from functools import lru_cache
+from urllib.parse import quote
 
 from sqlalchemy import create_engine, event
 from sqlalchemy.engine import Engine, make_url
@@ -127,7 +128,8 @@ class WalCheckpointer:
 
     def checkpoint(self) -> tuple[int, int, int]:
         """One PASSIVE checkpoint: SQLite's (busy, frames in the WAL, frames checkpointed)."""
-        conn = sqlite3.connect(self.path, timeout=10)
+        # mode=rw: a deleted database is never created again here (FileWatch reports it)
+        conn = sqlite3.connect(f"file:{quote(self.path)}?mode=rw", uri=True, timeout=10)
         try:
             busy, log_frames, done = conn.execute("PRAGMA wal_checkpoint(PASSIVE)").fetchone()
         finally:
@@ -161,11 +163,10 @@ class WalCheckpointer:
         self._stop.set()
         if self._thread is not None:
             self._thread.join()
-        if os.path.exists(self.path):
-            try:
-                self.checkpoint()
-            except sqlite3.Error as err:
-                log.warning("WAL checkpoint of %s failed: %s", self.path, err)
+        try:
+            self.checkpoint()
+        except sqlite3.Error as err:  # e.g. the file is gone
+            log.warning("WAL checkpoint of %s failed: %s", self.path, err)
 
 
 @lru_cache

@@ -116,3 +116,27 @@ def test_the_app_runs_a_checkpointer_for_its_lifetime(tmp_path: Path) -> None:
         assert busy == 0 and copied == frames
     finally:
         conn.close()
+
+
+def test_a_deleted_database_is_not_created_again(tmp_path: Path) -> None:
+    """The thread runs beside a server whose file may be deleted (FileWatch's 503); it must not
+    bring back an empty database at that path."""
+    data = tmp_path / "data dir #1"  # a path that needs quoting in SQLite's URI
+    data.mkdir()
+    settings = settings_for(data)
+    checkpointer = WalCheckpointer(settings.db_url, interval=0.05).start()
+    try:
+        write_ballast(settings.db_url, 1)
+        assert checkpointer.checkpoint()[0] == 0  # it reads the quoted path
+        get_engine(settings.db_url).dispose()
+        for name in ("navstudy.db", "navstudy.db-wal", "navstudy.db-shm"):
+            (data / name).unlink(missing_ok=True)
+        try:
+            checkpointer.checkpoint()
+        except sqlite3.OperationalError as err:
+            assert "unable to open" in str(err)
+        else:
+            raise AssertionError("a checkpoint of a deleted database succeeded")
+    finally:
+        checkpointer.stop()  # logs the failed last checkpoint; raises nothing
+    assert not (data / "navstudy.db").exists()
