@@ -30,8 +30,6 @@ def create_app(settings: Settings | None = None, *, migrate: bool = True) -> Fas
     settings.data_dir.mkdir(parents=True, exist_ok=True)
     if migrate:
         upgrade(settings.db_url)
-    # /docs and /redoc are our own pages on vendored assets (they work offline)
-
     @asynccontextmanager
     async def lifespan(_app: FastAPI) -> AsyncIterator[None]:
         # a SQLite file's WAL is checkpointed by a thread, not by the request that commits
@@ -44,6 +42,7 @@ def create_app(settings: Settings | None = None, *, migrate: bool = True) -> Fas
             if checkpointer is not None:
                 await run_in_threadpool(checkpointer.stop)
 
+    # /docs and /redoc are our own pages on vendored assets (they work offline)
     app = FastAPI(title="navstudy", version="0.1.0", docs_url=None, redoc_url=None,
                   lifespan=lifespan,
                   description="Personalised robot-navigation user studies: studies, "

@@ -52,7 +52,7 @@ from server.models import (
 )
 from server.services.demos import DemoSummary, submit_demo, unpack_transitions
 from server.services.participants import create_participant
-from server.services.storage import file_data
+from server.services.storage import file_data, stored_names
 from server.services.studies import create_study
 from server.services.training import cancel_job, create_job, get_job, job_dir, orphaned_jobs
 from server.settings import Settings
@@ -99,13 +99,20 @@ def metric_rows(settings: Settings, job_id: int) -> list[tuple[int, dict]]:
             select(EpochMetric).where(EpochMetric.job_id == job_id).order_by(EpochMetric.id))]
 
 
+def has_stored_checkpoint(settings: Settings, job_id: int) -> bool:
+    with session_scope(settings.db_url) as db:
+        return RunFile.CHECKPOINT in stored_names(db, job_id)
+
+
 def stored_checkpoint(settings: Settings, job_id: int) -> bytes | None:
     with session_scope(settings.db_url) as db:
         return file_data(db, job_id, RunFile.CHECKPOINT)
 
 
-def load_checkpoint(path: Path) -> dict:
-    return torch.load(path, map_location="cpu", weights_only=False)
+def load_checkpoint(source: Path | bytes) -> dict:
+    """A checkpoint from a run's file, or from the bytes stored in the database."""
+    f = io.BytesIO(source) if isinstance(source, bytes) else source
+    return torch.load(f, map_location="cpu", weights_only=False)
 
 
 def queued_job(tmp_path: Path, name: str, overrides: dict) -> tuple[Settings, int]:
@@ -130,7 +137,7 @@ def test_killed_worker_resumes_from_its_checkpoint(tmp_path: Path) -> None:
     first = start_worker(tmp_path, "worker1")
     with running(first):
         wait_for(lambda: (job_state(settings, job_id).epoch >= 2
-                          and stored_checkpoint(settings, job_id)), timeout=120,
+                          and has_stored_checkpoint(settings, job_id)), timeout=120,
                  what="the first worker to report epoch 2 with a stored checkpoint",
                  procs=[first], interval=0.2)
         first.kill9()
@@ -144,7 +151,7 @@ def test_killed_worker_resumes_from_its_checkpoint(tmp_path: Path) -> None:
     # database, and that checkpoint's epochs are replayed
     stored = stored_checkpoint(settings, job_id)
     assert stored is not None, "no checkpoint was stored before the kill"
-    state = torch.load(io.BytesIO(stored), map_location="cpu", weights_only=False)
+    state = load_checkpoint(stored)
     ck_epoch, ck_steps, ck_history = state["epoch"], state["env_steps"], state["history"]
     assert 1 <= ck_epoch < EPOCHS, f"the kill came too late (checkpoint at epoch {ck_epoch})"
     assert len(ck_history) == ck_epoch
