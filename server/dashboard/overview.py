@@ -26,8 +26,8 @@ from server.models import (
     utcnow,
 )
 from server.models.evaluation import Evaluation, EvaluationRating, EvaluationView
-from server.models.membership import StudyOption
 from server.models.withdrawal import Withdrawal
+from server.services.study_plan import chosen_layouts
 from sim.layout import get_layout
 from study.protocol import EVALUATION_LAYOUTS, EvaluationPlan, study_layouts
 
@@ -107,12 +107,6 @@ class Row:
         return kept >= needed
 
 
-def chosen_layouts(db: Session, study_id: int) -> list[str]:
-    """The study's layouts in the protocol's order (the scene's and the evaluation's)."""
-    opt = db.scalar(select(StudyOption).where(StudyOption.study_id == study_id))
-    return list(study_layouts(opt.layouts if opt else None))
-
-
 def needed_per_layout(study: Study, layout: str) -> int:
     """Kept demos a participant gives in a layout: demos per scenario × its scenarios."""
     return study.demos_per_scenario * len(get_layout(layout).scenarios)
@@ -121,7 +115,7 @@ def needed_per_layout(study: Study, layout: str) -> int:
 def grid(db: Session, study: Study, *, participant_id: int | None = None) -> tuple[list[str],
                                                                                list[Row]]:
     """The layouts and one row per participant (or only ``participant_id``'s)."""
-    layouts = chosen_layouts(db, study.id)
+    layouts = list(chosen_layouts(db, study_id=study.id))  # the scene's and the evaluation's
     pq = select(Participant.id, Participant.code, Participant.consent_at).where(
         Participant.study_id == study.id).order_by(Participant.id)
     if participant_id is not None:
