@@ -129,6 +129,10 @@ GOAL_TOLERANCE = 0.4  # (decision) m, last drawn point to the green cone's centr
 # diameter (0.35 m) plus 5 cm, so a stroke that ends touching the cone on any side is accepted
 
 
+# metres from the origin beyond which a point is on no floor navstudy simulates
+FAR_OFF_FLOOR = 1e3
+
+
 def _check_points(pts: np.ndarray, layout: Layout, start: tuple[float, float, float],
                   goal: tuple[float, float] | None = None) -> list[Problem]:
     """The cheap checks on the raw points, in the order a participant would fix them.
@@ -347,6 +351,12 @@ def process_stroke(stroke: Stroke, *, config: NavConfig | None = None,
                              scenario.goal if require_goal else None)
     if any(p.code == "too_short" for p in problems):
         raise DemoRejected(problems)
+    if np.abs(pts[:, :2]).max() > FAR_OFF_FLOOR:
+        # (decision) points kilometres from any floor are a client's numbers, not a drawing:
+        # they are reported as outside the layout, and the path's own checks, whose spline fit
+        # fails or overflows on such numbers, are not attempted
+        raise DemoRejected(problems or [Problem(
+            "outside_layout", f"Part of the path lies outside the {layout.name}.")])
     # The path's own problems are looked for even when the raw points have some (with the
     # speeds clipped), so the participant hears of all of them at once.
     sp = _fit_spline(np.column_stack([pts[:, :2], np.clip(pts[:, 2], SPEED_MIN, SPEED_MAX)]))

@@ -63,6 +63,23 @@ def test_outside_layout():
     assert "lies outside the room" in rej.reason
 
 
+def test_points_far_off_any_floor_are_outside_the_layout():
+    """Found by schemathesis (a 500): coordinates of 1e16-1e308 m, finite, made the spline fit
+    raise. They are a rejection like any point off the floor, with every raw problem."""
+    pts = np.array([[-3.3e16, 2.2e-311, -6.9e16], [-0.99999, 5.07e16, 1.4e-45],
+                    [-1.7976931348623157e308, 4.3e-292, -4.6e16], [1.2e-38, 6.1e-05, 2.8e55],
+                    [-1.6e16, -7.3e171, 1.2e-38], [1.2e-192, -3.0e-05, -1.3e266],
+                    [-6.1e16, 1.4e-45, 1.8e16]])
+    rej = reject(make_stroke("corridor", 2, pts))
+    codes = [p.code for p in rej.problems]
+    assert "outside_layout" in codes and "speed_out_of_range" in codes, codes
+    # one point 2 km off the floor, the rest a good stroke: the same rejection
+    pts = line(0.6, 2.5, 1.8, 2.0)
+    pts[5, 1] = 2000.0
+    rej = reject(make_stroke("room", 0, pts))
+    assert [p.code for p in rej.problems][0] == "outside_layout"
+
+
 @pytest.mark.parametrize("speed", [0.05, 0.30])
 def test_speed_out_of_range(speed):
     pts = line(0.6, 2.5, 1.8, 2.0)
