@@ -50,6 +50,32 @@ def test_no_developer_panel_and_no_token_in_the_address_bar(env: Env, context) -
     assert "websocket=" not in page.url
 
 
+def test_no_developer_panel_while_the_scene_has_no_controls(context, tmp_path) -> None:
+    """viser shows its server controls (websocket URL, Save Canvas) by itself whenever the
+    panel holds no controls: at connection, before a screen's arrive, and between screens.
+    A page with no controls at all, as a participant's is for that moment, never shows them
+    (the override once hid only the button that toggles them; this failed in CI's order)."""
+    import socket
+
+    from server.scene.client_page import viser_server
+
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    server = viser_server(host="127.0.0.1", port=port, page_dir=tmp_path / "page")
+    try:
+        page = context.new_page()
+        page.goto(f"http://127.0.0.1:{port}/")
+        page.wait_for_selector("canvas", timeout=30_000)
+        wait_for(lambda: len(server.get_clients()) == 1, what="the page to connect")
+        save = page.get_by_text("Save Canvas")
+        wait_for(lambda: save.count() >= 1, what="viser's server controls in the page")
+        assert not any(x.is_visible() for x in save.all())
+        page.close()
+    finally:
+        server.stop()
+
+
 def test_the_sample_studys_fresh_participant_reaches_the_drawing_screen(env: Env, context,
                                                                         monkeypatch) -> None:
     # The personas' demonstrations are not under test here (and cost a minute to process).
