@@ -80,7 +80,9 @@ def test_drive_reaches_the_goal_of_a_room_scenario_in_closed_loop() -> None:
     world.place(np.arange(1), Placement(np.array([START]), np.array([sc.human]),
                                         np.array([sc.goal])))
     human = np.asarray(sc.human, float)
-    d = Drive("--scenario", str(SCENARIO))
+    # staleness is not under test here (test_drive_stops_on_a_stale_line is): on a loaded
+    # machine a pose of this loop once reached the drive 500 ms after it was stamped
+    d = Drive("--scenario", str(SCENARIO), "--stale-ms", "30000")
     first = d.next()
     assert first["status"] == Status.WAITING and first["v"] == first["omega"] == 0.0
     steps, outcome = 0, None
