@@ -84,30 +84,32 @@ INVALID_TOKEN = "invalid or expired token"  # revoked tokens included
 
 
 # Where :class:`server.guards.RequestGuard` leaves whom it found a request's token to belong to
-# (``(token hash, "experimenter" | "participant", id)``), so that the route does not look the
+# (``(token hash, the Experimenter or Participant row)``), so that the route does not look the
 # token up again.
 CALLER_STATE = "navstudy.caller"
 
 
-def _caller(request: Request, db: SessionDep, settings: SettingsDep,
-            creds: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)]
-            ) -> Experimenter | Participant | None:
+async def _caller(request: Request, db: SessionDep, settings: SettingsDep,
+                  creds: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)]
+                  ) -> Experimenter | Participant | None:
     """Whoever the request's token belongs to (None: no token, or not a live one).
 
     Resolved once per request: study access (:mod:`server.api.routing`), the principal and the
     route all get this one answer (FastAPI caches a dependency within a request). Where the
-    guard has just checked the token (every request with a body), its answer is reused and the
-    row loaded by its key: one query instead of the three to four of a token lookup
-    (issue 19 item 14: three lookups per stroke under load).
+    guard has just checked the token (every request with a body), the row it loaded is taken
+    into this request's session as it is (``merge(load=False)``): no query and no hop to a
+    worker thread (issue 19 item 14: a stroke made three lookups, then one and a load by key).
+    (decision) A participant withdrawn between the guard and here is then found by the route's
+    own reads or writes, as one withdrawn while the stroke is processed is. Without the guard's
+    answer (requests without a body) the token is looked up in a worker thread.
     """
     if creds is None or not creds.credentials:
         return None
     known = request.scope.get("state", {}).get(CALLER_STATE)
     if known is not None and known[0] == token_hash(creds.credentials):
-        row = db.get(Experimenter if known[1] == "experimenter" else Participant, known[2])
-        if row is not None:  # (withdrawn in between: looked up again, and refused)
-            return row
-    return accounts.principal_for_token(db, creds.credentials, settings)
+        return db.merge(known[1], load=False)
+    return await run_in_threadpool(accounts.principal_for_token, db, creds.credentials,
+                                   settings)
 
 
 CallerDep = Annotated[Experimenter | Participant | None, Depends(_caller)]

@@ -34,7 +34,6 @@ from demos.processing import MAX_POINTS
 from server.db import session_factory
 from server.deps import CALLER_STATE, INVALID_TOKEN, MISSING_TOKEN
 from server.errors import AppError
-from server.models import Experimenter
 from server.security import token_hash
 from server.services import accounts
 from server.settings import Settings
@@ -148,20 +147,19 @@ class RequestGuard:
         await self.app(scope, _replay(bytes(body), receive), send)
 
     def _token_refusal(self, token: str | None, scope: Scope) -> str | None:
-        """Why the token is refused (None: it is live). Whom it belongs to is left in the
-        request's state for :func:`server.deps._caller`, which then loads that row by its key
-        instead of looking the token up again."""
+        """Why the token is refused (None: it is live). Whom it belongs to (the row, loaded)
+        is left in the request's state for :func:`server.deps._caller`, which takes that row
+        into the route's session instead of looking the token up again."""
         if token is None:
             return MISSING_TOKEN
         db = session_factory(self.settings.db_url)()
         try:
             who = accounts.principal_for_token(db, token, self.settings)
         finally:
-            db.close()
+            db.close()  # the row stays loaded (expire_on_commit=False), detached
         if who is None:
             return INVALID_TOKEN
-        kind = "experimenter" if isinstance(who, Experimenter) else "participant"
-        scope.setdefault("state", {})[CALLER_STATE] = (token_hash(token), kind, who.id)
+        scope.setdefault("state", {})[CALLER_STATE] = (token_hash(token), who)
         return None
 
     @staticmethod

@@ -11,7 +11,7 @@ import math
 import re
 from datetime import datetime, timedelta
 
-from sqlalchemy import delete, select
+from sqlalchemy import bindparam, delete, select
 from sqlalchemy.orm import Session
 
 from server.errors import (
@@ -25,7 +25,6 @@ from server.errors import (
 from server.models import ApiToken, Experimenter, Participant, Study, utcnow
 from server.models.hardening_auth import InviteLifetime, LoginFailure
 from server.security import hash_password, new_token, token_hash, verify_password
-from server.services import participants
 from server.services.audit import audit
 from server.settings import Settings
 
@@ -152,22 +151,49 @@ def set_invite_lifetime(db: Session, *, study: Study, days: float, actor: str) -
     return days
 
 
-def invite_expires_at(db: Session, *, participant: Participant, settings: Settings) -> datetime:
+def invite_expires_at(db: Session, *, participant: Participant, settings: Settings,
+                      days: float | None = None) -> datetime:
     """(decision) An invite lives from the participant's creation for the study's lifetime, so
     one link serves the demonstration and the evaluation appointments; a new link (a new token)
-    does not extend it."""
-    days = invite_lifetime_days(db, study_id=participant.study_id, settings=settings)
+    does not extend it. ``days``: the study's lifetime when already read with the participant
+    (:func:`principal_for_token`); else it is looked up."""
+    if days is None:
+        days = invite_lifetime_days(db, study_id=participant.study_id, settings=settings)
     return participant.created_at + timedelta(days=days)
+
+
+# The two token lookups, built once (issue 19 item 14). Building a select and its cache key
+# cost as much as running it (0.8 of 1.3 ms), and the old path made three queries for a
+# participant's token (the experimenter miss, the participant, the study's invite lifetime).
+_PARTICIPANT_BY_TOKEN = (
+    select(Participant, InviteLifetime.days)
+    .outerjoin(InviteLifetime, InviteLifetime.study_id == Participant.study_id)
+    .where(Participant.invite_token_hash == bindparam("token_hash")))
+_EXPERIMENTER_BY_TOKEN = (
+    select(Experimenter, ApiToken.expires_at)
+    .join(ApiToken, ApiToken.experimenter_id == Experimenter.id)
+    .where(ApiToken.token_hash == bindparam("token_hash")))
 
 
 def principal_for_token(db: Session, token: str, settings: Settings
                         ) -> Experimenter | Participant | None:
-    """Whoever a live token belongs to: an experimenter, a participant, or None."""
-    exp = experimenter_for_token(db, token)
-    if exp is not None:
-        return exp
-    participant = participants.participant_for_token(db, token)
-    if participant is None or invite_expires_at(
-            db, participant=participant, settings=settings) < utcnow():
+    """Whoever a live token belongs to: an experimenter, a participant, or None.
+
+    (decision) An invite token is tried first, with its study's invite lifetime in the same
+    query: a participant's request (a stroke, under load) is then one query. An experimenter's
+    token costs a participant miss first. Both kinds come from
+    :func:`server.security.new_token` (256 random bits), so no token is in both tables.
+    """
+    hashed = token_hash(token)
+    found = db.execute(_PARTICIPANT_BY_TOKEN, {"token_hash": hashed}).first()
+    if found is not None:
+        participant, days = found
+        lifetime = days if days is not None else settings.invite_ttl_days
+        expires = invite_expires_at(db, participant=participant, settings=settings,
+                                    days=lifetime)
+        return participant if expires >= utcnow() else None
+    found = db.execute(_EXPERIMENTER_BY_TOKEN, {"token_hash": hashed}).first()
+    # a token without an expiry is not live: every experimenter token expires
+    if found is None or found.expires_at is None or found.expires_at < utcnow():
         return None
-    return participant
+    return found[0]

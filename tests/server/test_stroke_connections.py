@@ -128,31 +128,54 @@ def test_strokes_waiting_for_the_pool_hold_no_worker_thread(tmp_path, strokes):
 
 def test_a_request_looks_its_token_up_once(tmp_path, strokes, monkeypatch):
     """The guard (requests with a body), study access and the principal share one answer: one
-    token lookup per request, where a stroke made three (plus the participant row by key)."""
+    token lookup per request, where a stroke made three (plus the participant row by key). A
+    participant's token is one query (with the study's invite lifetime), and the guard's row is
+    taken into the route's session without another."""
+    from sqlalchemy import event
+
     from server.services import accounts
 
-    _, app, pid, token = _app_with_participant(tmp_path, processes=0)
+    settings, app, pid, token = _app_with_participant(tmp_path, processes=0)
     client = TestClient(app)
     calls: list[str] = []
-    for name in ("principal_for_token", "experimenter_for_token"):
-        real = getattr(accounts, name)
+    real = accounts.principal_for_token
 
-        def counted(*args, _real=real, _name=name, **kwargs):
-            calls.append(_name)
-            return _real(*args, **kwargs)
-        monkeypatch.setattr(accounts, name, counted)
+    def counted(*args, **kwargs):
+        calls.append("principal_for_token")
+        return real(*args, **kwargs)
+    monkeypatch.setattr(accounts, "principal_for_token", counted)
+    statements: list[str] = []
+
+    def seen(_conn, _cursor, statement, *_args):
+        statements.append(" ".join(statement.split()).lower())
+    event.listen(get_engine(settings.db_url), "before_cursor_execute", seen)
+
+    def reads_of(table: str) -> int:
+        return sum(1 for st in statements if st.startswith("select") and f"from {table} " in st)
+
     headers = {"Authorization": f"Bearer {token}"}
     r = client.post(f"{API}/participants/{pid}/demonstrations", json=strokes[0].model_dump(),
                     headers=headers)
     assert r.status_code == 201, r.text
-    # principal_for_token tries the experimenter tokens first: that is its inner lookup
-    assert calls == ["principal_for_token", "experimenter_for_token"], calls
+    assert calls == ["principal_for_token"], calls
+    # the token's one query; no experimenter miss, no load of the participant by key
+    assert reads_of("participant") == 1 and reads_of("api_token") == 0, statements
+    assert not any("from invite_lifetime " in st and "from participant " not in st
+                   for st in statements), statements
     calls.clear()
+    statements.clear()
     r = client.get(f"{API}/participants/{pid}/demonstrations", headers=headers)  # no body
     assert r.status_code == 200 and len(r.json()) == 1
-    assert calls == ["principal_for_token", "experimenter_for_token"], calls
+    assert calls == ["principal_for_token"], calls
+    assert reads_of("api_token") == 0, statements
     calls.clear()
+    statements.clear()
     r = client.get(f"{API}/participants/{pid}/demonstrations",
                    headers={"Authorization": "Bearer not-a-token"})
-    assert r.status_code == 401 and calls == ["principal_for_token", "experimenter_for_token"]
+    assert r.status_code == 401 and calls == ["principal_for_token"]
+    # an unknown token misses both kinds: one query each
+    assert reads_of("participant") == 1 and reads_of("api_token") == 0, statements
+    assert sum(1 for st in statements if "join api_token" in st) == 1, statements
+    event.remove(get_engine(settings.db_url), "before_cursor_execute", seen)
     client.close()
+
