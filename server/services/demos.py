@@ -23,15 +23,16 @@ from typing import Any, NamedTuple
 
 import numpy as np
 from anyio.to_thread import run_sync as run_in_threadpool
-from sqlalchemy import select
+from sqlalchemy import bindparam, select
+from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
 from demos.demoset import DemoSet
 from demos.processing import DemoRejected, DemoSummary, ProcessedDemo, process_stroke
 from demos.stroke import Stroke
 from demos.transitions import Transitions
-from server.errors import Invalid
-from server.models import Demonstration, Participant
+from server.errors import Invalid, NotFound
+from server.models import Demonstration, Participant, StudySession
 from server.models.membership import StudyOption
 from server.services.audit import audit
 from server.services.lookup import get_or_404
@@ -48,7 +49,9 @@ class DemoRejectedError(Invalid):
         self.code = rejection.code
 
 
-BLOB_VERSION = 2  # 1: transitions and execution only; 2: + the executed path and its goal
+BLOB_VERSION = 3
+# 1: transitions and execution only; 2: + the executed path and its goal; 3: ``next_obs`` is
+# not stored where it is the next row's ``obs`` (issue 19 item 14, below)
 
 
 class StoredDemo(NamedTuple):
@@ -60,11 +63,30 @@ class StoredDemo(NamedTuple):
     goal: np.ndarray | None  # (2,) its goal, the end of its commands; None before version 2
 
 
+def _rows_differ(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Per row, whether ``a`` and ``b`` differ in any bit (NaN and -0.0 compared exactly)."""
+    a, b = np.ascontiguousarray(a), np.ascontiguousarray(b)
+    return (a.view(np.uint8).reshape(len(a), -1) != b.view(np.uint8).reshape(len(b), -1)).any(1)
+
+
 def pack_transitions(demo: ProcessedDemo) -> bytes:
-    """The blob of a processed demo (:data:`BLOB_VERSION`)."""
+    """The blob of a processed demo (:data:`BLOB_VERSION`).
+
+    (decision, version 3) Within an execution a transition's ``next_obs`` is the next
+    transition's ``obs``, so it is stored only for the rows where it is not (the last of each
+    execution, and any other that differs in a bit): ``next_obs_rows`` and ``next_obs_at``.
+    That halves the blob (320 to 175 KB for a persona's stroke), and with it the write each
+    stroke's request makes. Reading it back is exact, bit for bit.
+    """
     buf = io.BytesIO()
     t = demo.transitions
-    np.savez_compressed(buf, obs=t.obs, action=t.action, reward=t.reward, next_obs=t.next_obs,
+    obs, nxt = np.asarray(t.obs), np.asarray(t.next_obs)
+    differ = np.ones(len(obs), bool)
+    if len(obs) > 1:
+        differ[:-1] = _rows_differ(nxt[:-1], obs[1:])
+    at = np.flatnonzero(differ).astype(np.int32)
+    np.savez_compressed(buf, obs=obs, action=t.action, reward=t.reward,
+                        next_obs_rows=nxt[at], next_obs_at=at,
                         terminated=t.terminated, execution=demo.execution.astype(np.int8),
                         path=np.asarray(demo.path, np.float64),
                         goal=np.asarray(demo.goal, np.float64),
@@ -72,10 +94,21 @@ def pack_transitions(demo: ProcessedDemo) -> bytes:
     return buf.getvalue()
 
 
+def _next_obs(z: Any) -> np.ndarray:
+    """``next_obs`` of a blob: stored whole (versions 1, 2), or rebuilt (version 3)."""
+    if "next_obs" in z.files:
+        return z["next_obs"]
+    obs, at = z["obs"], z["next_obs_at"]
+    nxt = np.empty_like(obs)
+    nxt[:-1] = obs[1:]
+    nxt[at] = z["next_obs_rows"]
+    return nxt
+
+
 def unpack_demo(blob: bytes) -> StoredDemo:
     """A blob of any version; ``path`` and ``goal`` are None in a version 1 blob."""
     with np.load(io.BytesIO(blob), allow_pickle=False) as z:
-        t = Transitions(z["obs"], z["action"], z["reward"], z["next_obs"], z["terminated"])
+        t = Transitions(z["obs"], z["action"], z["reward"], _next_obs(z), z["terminated"])
         has_path = "path" in z.files and "goal" in z.files
         return StoredDemo(t, z["execution"], z["path"] if has_path else None,
                           z["goal"] if has_path else None)
@@ -178,6 +211,11 @@ async def process_async(stroke: Stroke, *, processes: int | None = None) -> tupl
     return _processed(await asyncio.wrap_future(pool.submit(_process, data)))
 
 
+# the study's chosen layouts (membership.options' row), built once: building a select costs as
+# much as running it (issue 19 item 14)
+_STUDY_LAYOUTS = select(StudyOption.layouts).where(StudyOption.study_id == bindparam("study_id"))
+
+
 def begin_submission(db: Session, *, participant: Participant, layout: str,
                      session_id: int | None = None) -> None:
     """What a stroke is checked against before its processing: the session it names is the
@@ -190,8 +228,7 @@ def begin_submission(db: Session, *, participant: Participant, layout: str,
     # (decision) a study that chose its layouts takes demonstrations in those only (a stroke
     # elsewhere would be stored but never counted, trained or evaluated); one that chose none
     # takes any layout, and an unknown one is the processing's 422
-    picked = db.scalar(select(StudyOption.layouts).where(
-        StudyOption.study_id == participant.study_id))  # (membership.options' row)
+    picked = db.scalar(_STUDY_LAYOUTS, {"study_id": participant.study_id})
     if picked:
         chosen = study_layouts(picked)
         if layout not in chosen:
@@ -211,7 +248,20 @@ def store_demo(db: Session, *, participant: Participant, stroke: Stroke, process
         layout_hash=layout_hash(stroke.layout),
         n_transitions=n_transitions, transitions=blob)
     db.add(row)
-    db.flush()
+    try:
+        db.flush()
+    except IntegrityError:
+        # (decision) the participant (or the session named) was withdrawn while the stroke was
+        # processed: a 404 that says so, with nothing stored, instead of a 500
+        pid = row.participant_id  # (the rollback expires the participant's loaded row)
+        db.rollback()
+        if db.get(Participant, pid) is None:
+            raise NotFound(f"participant {pid} no longer exists (withdrawn while "
+                           "the stroke was processed); nothing was stored") from None
+        if session_id is not None and db.get(StudySession, session_id) is None:
+            raise NotFound(f"session {session_id} no longer exists; nothing was "
+                           "stored") from None
+        raise
     audit(db, actor=actor or f"participant:{participant.id}", action="demonstration.create",
           record_type="demonstration", record_id=row.id)
     db.commit()  # committed before anyone is told it was saved

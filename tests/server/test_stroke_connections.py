@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import threading
 
+import pytest
 from fastapi.testclient import TestClient
 
 from server.app import create_app
@@ -179,3 +180,55 @@ def test_a_request_looks_its_token_up_once(tmp_path, strokes, monkeypatch):
     event.remove(get_engine(settings.db_url), "before_cursor_execute", seen)
     client.close()
 
+
+@pytest.mark.parametrize("with_session", [False, True])
+def test_a_participant_withdrawn_while_their_stroke_is_processed_gets_a_404(
+        tmp_path, strokes, monkeypatch, with_session):
+    """The participant is withdrawn (every row deleted) while their stroke is in processing:
+    the answer is a 404 that says so, and nothing of the stroke is stored (it was a 500, the
+    insert's foreign key failing)."""
+    from sqlalchemy import func, select
+
+    from server.models import AuditEvent, Demonstration
+    from server.services.participants import withdraw
+
+    settings, app, pid, token = _app_with_participant(tmp_path, processes=0)
+    client = TestClient(app)
+    headers = {"Authorization": f"Bearer {token}"}
+    query = ""
+    if with_session:
+        session = client.post(f"{API}/participants/{pid}/sessions",
+                              json={"kind": "demonstration"}, headers=headers)
+        assert session.status_code == 201, session.text
+        query = f"?session_id={session.json()['id']}"
+    started, release = threading.Event(), threading.Event()
+    real = demos._process
+
+    def paused(*args, **kwargs):
+        started.set()
+        assert release.wait(60)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(demos, "_process", paused)
+    answers = []
+    sender = threading.Thread(target=lambda: answers.append(client.post(
+        f"{API}/participants/{pid}/demonstrations{query}", json=strokes[0].model_dump(),
+        headers=headers)))
+    sender.start()
+    try:
+        assert started.wait(60), "the stroke never reached its processing"
+        with session_scope(settings.db_url) as db:
+            withdraw(db, participant_id=pid, settings=settings, actor="experimenter:1")
+    finally:
+        release.set()
+        sender.join(60)
+    assert answers, "no answer"
+    r = answers[0]
+    assert r.status_code == 404, r.text
+    assert r.json()["detail"] == (f"participant {pid} no longer exists (withdrawn while the "
+                                  "stroke was processed); nothing was stored")
+    with session_scope(settings.db_url) as db:
+        assert db.scalar(select(func.count()).select_from(Demonstration)) == 0
+        assert db.scalar(select(func.count()).select_from(AuditEvent).where(
+            AuditEvent.action == "demonstration.create")) == 0
+    client.close()
