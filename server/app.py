@@ -49,6 +49,24 @@ def create_app(settings: Settings | None = None, *, migrate: bool = True) -> Fas
                               "participants, demonstrations, training, policies, surveys.")
     app.state.settings = settings
     install_handlers(app)
+    # (decision) the health routes come first: FastAPI matches a request against the routes
+    # in order, and /healthz, probed often and under load, was the last of about a hundred
+    # (matching them was a third of its time; issue 19 item 14)
+    @app.get("/healthz", tags=["health"], responses=HEALTH_RESPONSES)
+    async def healthz() -> JSONResponse:
+        """Liveness: 503 only when the database file was deleted or replaced under the server."""
+        # (decision) on the event loop, not in a worker thread: the check is one stat() of a
+        # local file, and under load every worker thread can be busy, which made /healthz wait
+        # behind the strokes (issue 19 item 14)
+        report = health.liveness(settings)
+        return JSONResponse(report, status_code=200 if report["ok"] else 503)
+
+    @app.get("/readyz", tags=["health"], responses=HEALTH_RESPONSES)
+    async def readyz() -> JSONResponse:
+        """Readiness: the database takes a write, the queue answers, the disk has room."""
+        report = await run_in_threadpool(health.readiness, settings)
+        return JSONResponse(report, status_code=200 if report["ok"] else 503)
+
     app.include_router(router)
     app.add_middleware(RequestGuard, settings=settings)
     app.mount("/static", StaticFiles(directory=STATIC), name="static")
@@ -69,21 +87,6 @@ def create_app(settings: Settings | None = None, *, migrate: bool = True) -> Fas
                 "</head><body><div id='redoc'></div>"
                 "<script src='/static/redoc/redoc.standalone.js'></script>"
                 "<script src='/static/redoc-init.js'></script></body></html>")
-
-    @app.get("/healthz", tags=["health"], responses=HEALTH_RESPONSES)
-    async def healthz() -> JSONResponse:
-        """Liveness: 503 only when the database file was deleted or replaced under the server."""
-        # (decision) on the event loop, not in a worker thread: the check is one stat() of a
-        # local file, and under load every worker thread can be busy, which made /healthz wait
-        # behind the strokes (issue 19 item 14)
-        report = health.liveness(settings)
-        return JSONResponse(report, status_code=200 if report["ok"] else 503)
-
-    @app.get("/readyz", tags=["health"], responses=HEALTH_RESPONSES)
-    async def readyz() -> JSONResponse:
-        """Readiness: the database takes a write, the queue answers, the disk has room."""
-        report = await run_in_threadpool(health.readiness, settings)
-        return JSONResponse(report, status_code=200 if report["ok"] else 503)
 
     document_errors(app)
     return app

@@ -27,13 +27,15 @@ def _settings(request: Request) -> Settings:
 SettingsDep = Annotated[Settings, Depends(_settings)]
 
 
-async def _db(settings: SettingsDep) -> AsyncIterator[Session]:
+async def _db(request: Request) -> AsyncIterator[Session]:
     """The request's session. (decision) An async dependency: making a session does no I/O,
     and closing one whose work was committed does none either, so neither needs a hop to a
     worker thread (a sync generator dependency makes two per request; issue 19 item 14). A
     session left inside a transaction is rolled back in a worker thread, as that talks to the
-    database."""
-    session = session_factory(settings.db_url)()
+    database. The settings are read from the app, not through :data:`SettingsDep`: FastAPI
+    solves a dependency's own dependencies again at each place it is used, cached or not, and
+    the session is used by study access, the caller and the route."""
+    session = session_factory(request.app.state.settings.db_url)()
     try:
         yield session
     finally:
@@ -89,7 +91,7 @@ INVALID_TOKEN = "invalid or expired token"  # revoked tokens included
 CALLER_STATE = "navstudy.caller"
 
 
-async def _caller(request: Request, db: SessionDep, settings: SettingsDep,
+async def _caller(request: Request, db: SessionDep,
                   creds: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)]
                   ) -> Experimenter | Participant | None:
     """Whoever the request's token belongs to (None: no token, or not a live one).
@@ -109,7 +111,7 @@ async def _caller(request: Request, db: SessionDep, settings: SettingsDep,
     if known is not None and known[0] == token_hash(creds.credentials):
         return db.merge(known[1], load=False)
     return await run_in_threadpool(accounts.principal_for_token, db, creds.credentials,
-                                   settings)
+                                   request.app.state.settings)
 
 
 CallerDep = Annotated[Experimenter | Participant | None, Depends(_caller)]
