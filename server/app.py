@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from pathlib import Path
@@ -36,9 +37,16 @@ def create_app(settings: Settings | None = None, *, migrate: bool = True) -> Fas
         # (server.db.WalCheckpointer)
         checkpointer = (WalCheckpointer(settings.db_url).start()
                         if sqlite_file(settings.db_url) else None)
+        # (decision) what start-up built (about 300 000 objects: the app, its routes, the
+        # modules) is moved out of the cyclic garbage collector's reach for the server's life,
+        # so a full collection no longer walks it: those took 30-300 ms on this machine, with
+        # every request stopped (the bench's outliers; docs/decisions/stroke-latency.md step 7).
+        # Objects freed by their reference count go as before; the freeze ends with the app.
+        gc.freeze()
         try:
             yield
         finally:
+            gc.unfreeze()
             if checkpointer is not None:
                 await run_in_threadpool(checkpointer.stop)
 
