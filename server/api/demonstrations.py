@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import time
-from functools import partial
 
 from fastapi import Response
 from starlette.concurrency import run_in_threadpool
@@ -23,30 +22,26 @@ async def submit_demo(participant_id: int, stroke: StrokeCreate, db: SessionDep,
                       who: PrincipalDep, settings: SettingsDep, response: Response,
                       session_id: int | None = None):
     """Submit a drawn stroke; it is processed and stored, or rejected with the reason."""
-    # async (issue 19 item 14): the database steps run in worker threads, and the stroke waits
-    # for the processing pool on the event loop, so 24 waiting strokes hold neither a thread
-    # nor (demos.begin_submission) a database connection
+    # async (issue 19 item 14): the stroke waits for the processing pool on the event loop,
+    # so 24 waiting strokes hold neither a thread nor a database connection; then one step in a
+    # worker thread checks it against the participant's study and session and stores it
+    # (demos.check_submission)
     t0 = time.perf_counter()
     owned(who, participant_id)
-
-    def begin():
-        participant = participants.get_participant(db, participant_id)
-        demos.begin_submission(db, participant=participant, layout=stroke.layout,
-                               session_id=session_id)
-        return participant
-
-    participant = await run_in_threadpool(begin)
-    t1 = time.perf_counter()
     try:
         processed = await demos.process_async(stroke, processes=settings.stroke_processes)
     finally:
         # the stroke processing time with its wait for the pool, so that clients (and
         # `navstudy bench api`) can tell it apart from the rest of the request
-        processing = (time.perf_counter() - t1) * 1e3
+        processing = (time.perf_counter() - t0) * 1e3
         response.headers["Server-Timing"] = f"processing;dur={processing:.2f}"
-    row = await run_in_threadpool(partial(
-        demos.store_demo, db, participant=participant, stroke=stroke, processed=processed,
-        session_id=session_id, actor=who.actor))
+
+    def store():
+        participant = participants.get_participant(db, participant_id)
+        return demos.store_demo(db, participant=participant, stroke=stroke,
+                                processed=processed, session_id=session_id, actor=who.actor)
+
+    row = await run_in_threadpool(store)
     handler = (time.perf_counter() - t0) * 1e3  # with the lookup and the commits
     # the rest, in Server-Timing's syntax, for `navstudy bench api`'s breakdown
     response.headers["Navstudy-Timing"] = f"handler;dur={handler:.2f}"

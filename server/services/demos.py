@@ -216,13 +216,16 @@ async def process_async(stroke: Stroke, *, processes: int | None = None) -> tupl
 _STUDY_LAYOUTS = select(StudyOption.layouts).where(StudyOption.study_id == bindparam("study_id"))
 
 
-def begin_submission(db: Session, *, participant: Participant, layout: str,
+def check_submission(db: Session, *, participant: Participant, layout: str,
                      session_id: int | None = None) -> None:
-    """What a stroke is checked against before its processing: the session it names is the
-    participant's, and its layout is one the study collects demonstrations in. Then the
-    connection is handed back: under load the strokes waiting for the processing pool held
-    every connection of the engine (issue 19, item 14). Loaded rows stay usable
-    (expire_on_commit=False); nothing has been written yet."""
+    """What a stroke is checked against, in the transaction that stores it: the session it
+    names is the participant's, and its layout is one the study collects demonstrations in.
+
+    (decision, issue 19 item 14) After the processing, not before: the stroke's request then
+    makes one trip to the database (a thread hop, a read and a commit fewer; a stroke waiting
+    for the processing pool holds no connection either way), and nothing can change between
+    the check and the insert. A stroke these checks refuse was processed for nothing, which
+    only a client's mistake causes (the scene sends its own session and layouts)."""
     if session_id is not None:
         get_session(db, session_id, participant=participant)
     # (decision) a study that chose its layouts takes demonstrations in those only (a stroke
@@ -234,12 +237,25 @@ def begin_submission(db: Session, *, participant: Participant, layout: str,
         if layout not in chosen:
             raise Invalid(f"layout: this study collects demonstrations in "
                           f"{', '.join(chosen)} only, not {layout!r}")
-    db.commit()
+
+
+def _withdrawn(participant_id: int) -> NotFound:
+    return NotFound(f"participant {participant_id} no longer exists (withdrawn while the "
+                    "stroke was processed); nothing was stored")
 
 
 def store_demo(db: Session, *, participant: Participant, stroke: Stroke, processed: tuple,
                session_id: int | None = None, actor: str | None = None) -> Demonstration:
-    """Store a processed stroke (:func:`process`'s result) and its audit row, committed."""
+    """Store a processed stroke (:func:`process`'s result) and its audit row, committed,
+    once :func:`check_submission` has passed."""
+    pid = participant.id
+    try:
+        check_submission(db, participant=participant, layout=stroke.layout,
+                         session_id=session_id)
+    except NotFound:  # the session named went with its participant: say that
+        if db.scalar(select(Participant.id).where(Participant.id == pid)) is None:
+            raise _withdrawn(pid) from None
+        raise
     summary, version, n_transitions, blob = processed
     row = Demonstration(
         participant_id=participant.id, session_id=session_id, layout=stroke.layout,
@@ -253,11 +269,9 @@ def store_demo(db: Session, *, participant: Participant, stroke: Stroke, process
     except IntegrityError:
         # (decision) the participant (or the session named) was withdrawn while the stroke was
         # processed: a 404 that says so, with nothing stored, instead of a 500
-        pid = row.participant_id  # (the rollback expires the participant's loaded row)
         db.rollback()
         if db.get(Participant, pid) is None:
-            raise NotFound(f"participant {pid} no longer exists (withdrawn while "
-                           "the stroke was processed); nothing was stored") from None
+            raise _withdrawn(pid) from None
         if session_id is not None and db.get(StudySession, session_id) is None:
             raise NotFound(f"session {session_id} no longer exists; nothing was "
                            "stored") from None
@@ -276,9 +290,9 @@ def submit_demo(db: Session, *, participant: Participant, stroke: Stroke,
 
     ``timings``, when given, gets ``processing_ms``: the wait for the pool plus the
     processing (what `navstudy bench api` subtracts from a request's latency). The REST
-    endpoint runs the same three steps with :func:`process_async` in the middle.
+    endpoint runs the same two steps with :func:`process_async` first.
     """
-    begin_submission(db, participant=participant, layout=stroke.layout, session_id=session_id)
+    db.commit()  # the caller's reads end here: no connection is held through the processing
     t0 = time.perf_counter()
     try:
         processed = process(stroke, processes=processes)
