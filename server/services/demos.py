@@ -218,14 +218,14 @@ _STUDY_LAYOUTS = select(StudyOption.layouts).where(StudyOption.study_id == bindp
 
 def check_submission(db: Session, *, participant: Participant, layout: str,
                      session_id: int | None = None) -> None:
-    """What a stroke is checked against, in the transaction that stores it: the session it
-    names is the participant's, and its layout is one the study collects demonstrations in.
+    """What a stroke is checked against, in the step that stores it: the session it names is
+    the participant's, and its layout is one the study collects demonstrations in.
 
     (decision, issue 19 item 14) After the processing, not before: the stroke's request then
     makes one trip to the database (a thread hop, a read and a commit fewer; a stroke waiting
-    for the processing pool holds no connection either way), and nothing can change between
-    the check and the insert. A stroke these checks refuse was processed for nothing, which
-    only a client's mistake causes (the scene sends its own session and layouts)."""
+    for the processing pool holds no connection either way). A stroke these checks refuse was
+    processed for nothing, which only a client's mistake causes (the scene sends its own
+    session and layouts)."""
     if session_id is not None:
         get_session(db, session_id, participant=participant)
     # (decision) a study that chose its layouts takes demonstrations in those only (a stroke
