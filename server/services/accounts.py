@@ -100,13 +100,30 @@ def login(db: Session, *, username: str, password: str, settings: Settings,
     return token
 
 
+# The two token lookups, built once (issue 19 item 14). Building a select and its cache key
+# cost as much as running it (0.8 of 1.3 ms), and the old path made three queries for a
+# participant's token (the experimenter miss, the participant, the study's invite lifetime).
+_PARTICIPANT_BY_TOKEN = (
+    select(Participant, InviteLifetime.days)
+    .outerjoin(InviteLifetime, InviteLifetime.study_id == Participant.study_id)
+    .where(Participant.invite_token_hash == bindparam("token_hash")))
+_EXPERIMENTER_BY_TOKEN = (
+    select(Experimenter, ApiToken.expires_at)
+    .join(ApiToken, ApiToken.experimenter_id == Experimenter.id)
+    .where(ApiToken.token_hash == bindparam("token_hash")))
+
+
 def experimenter_for_token(db: Session, token: str) -> Experimenter | None:
     """The experimenter of a live token. A token without an expiry is not live: every
     experimenter token expires (rows from before that rule included)."""
-    row = db.scalar(select(ApiToken).where(ApiToken.token_hash == token_hash(token)))
-    if row is None or row.expires_at is None or row.expires_at < utcnow():
+    return _live_experimenter(db, token_hash(token))
+
+
+def _live_experimenter(db: Session, hashed: str) -> Experimenter | None:
+    found = db.execute(_EXPERIMENTER_BY_TOKEN, {"token_hash": hashed}).first()
+    if found is None or found.expires_at is None or found.expires_at < utcnow():
         return None
-    return db.get(Experimenter, row.experimenter_id)
+    return found[0]
 
 
 def logout(db: Session, *, token: str) -> None:
@@ -162,19 +179,6 @@ def invite_expires_at(db: Session, *, participant: Participant, settings: Settin
     return participant.created_at + timedelta(days=days)
 
 
-# The two token lookups, built once (issue 19 item 14). Building a select and its cache key
-# cost as much as running it (0.8 of 1.3 ms), and the old path made three queries for a
-# participant's token (the experimenter miss, the participant, the study's invite lifetime).
-_PARTICIPANT_BY_TOKEN = (
-    select(Participant, InviteLifetime.days)
-    .outerjoin(InviteLifetime, InviteLifetime.study_id == Participant.study_id)
-    .where(Participant.invite_token_hash == bindparam("token_hash")))
-_EXPERIMENTER_BY_TOKEN = (
-    select(Experimenter, ApiToken.expires_at)
-    .join(ApiToken, ApiToken.experimenter_id == Experimenter.id)
-    .where(ApiToken.token_hash == bindparam("token_hash")))
-
-
 def principal_for_token(db: Session, token: str, settings: Settings
                         ) -> Experimenter | Participant | None:
     """Whoever a live token belongs to: an experimenter, a participant, or None.
@@ -192,8 +196,4 @@ def principal_for_token(db: Session, token: str, settings: Settings
         expires = invite_expires_at(db, participant=participant, settings=settings,
                                     days=lifetime)
         return participant if expires >= utcnow() else None
-    found = db.execute(_EXPERIMENTER_BY_TOKEN, {"token_hash": hashed}).first()
-    # a token without an expiry is not live: every experimenter token expires
-    if found is None or found.expires_at is None or found.expires_at < utcnow():
-        return None
-    return found[0]
+    return _live_experimenter(db, hashed)
