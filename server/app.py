@@ -40,7 +40,7 @@ def create_app(settings: Settings | None = None, *, migrate: bool = True) -> Fas
         # (decision) what start-up built (about 300 000 objects: the app, its routes, the
         # modules) is moved out of the cyclic garbage collector's reach for the server's life,
         # so a full collection no longer walks it: those took 30-300 ms on this machine, with
-        # every request stopped (the bench's outliers; docs/decisions/stroke-latency.md step 7).
+        # every request stopped (the bench's outliers; docs/decisions/stroke-latency.md step 8).
         # Objects freed by their reference count go as before; the freeze ends with the app.
         gc.freeze()
         try:

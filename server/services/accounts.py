@@ -152,7 +152,12 @@ def revoke_tokens(db: Session, *, admin: Experimenter, username: str) -> int:
 
 def invite_lifetime_days(db: Session, *, study_id: int, settings: Settings) -> float:
     row = db.scalar(select(InviteLifetime).where(InviteLifetime.study_id == study_id))
-    return row.days if row is not None else settings.invite_ttl_days
+    return _days_or_default(row.days if row is not None else None, settings)
+
+
+def _days_or_default(days: float | None, settings: Settings) -> float:
+    """A study's invite lifetime, or the server's default where the study set none."""
+    return days if days is not None else settings.invite_ttl_days
 
 
 def set_invite_lifetime(db: Session, *, study: Study, days: float, actor: str) -> float:
@@ -192,8 +197,7 @@ def principal_for_token(db: Session, token: str, settings: Settings
     found = db.execute(_PARTICIPANT_BY_TOKEN, {"token_hash": hashed}).first()
     if found is not None:
         participant, days = found
-        lifetime = days if days is not None else settings.invite_ttl_days
         expires = invite_expires_at(db, participant=participant, settings=settings,
-                                    days=lifetime)
+                                    days=_days_or_default(days, settings))
         return participant if expires >= utcnow() else None
     return _live_experimenter(db, hashed)

@@ -239,6 +239,11 @@ def check_submission(db: Session, *, participant: Participant, layout: str,
                           f"{', '.join(chosen)} only, not {layout!r}")
 
 
+def _gone(db: Session, participant_id: int) -> bool:
+    """Whether the participant's row is gone (read from the database, not the session)."""
+    return db.scalar(select(Participant.id).where(Participant.id == participant_id)) is None
+
+
 def _withdrawn(participant_id: int) -> NotFound:
     return NotFound(f"participant {participant_id} no longer exists (withdrawn while the "
                     "stroke was processed); nothing was stored")
@@ -253,7 +258,7 @@ def store_demo(db: Session, *, participant: Participant, stroke: Stroke, process
         check_submission(db, participant=participant, layout=stroke.layout,
                          session_id=session_id)
     except NotFound:  # the session named went with its participant: say that
-        if db.scalar(select(Participant.id).where(Participant.id == pid)) is None:
+        if _gone(db, pid):
             raise _withdrawn(pid) from None
         raise
     summary, version, n_transitions, blob = processed
@@ -270,7 +275,7 @@ def store_demo(db: Session, *, participant: Participant, stroke: Stroke, process
         # (decision) the participant (or the session named) was withdrawn while the stroke was
         # processed: a 404 that says so, with nothing stored, instead of a 500
         db.rollback()
-        if db.get(Participant, pid) is None:
+        if _gone(db, pid):
             raise _withdrawn(pid) from None
         if session_id is not None and db.get(StudySession, session_id) is None:
             raise NotFound(f"session {session_id} no longer exists; nothing was "
